@@ -1,0 +1,59 @@
+"""Calendar helpers over arrays of UTC epoch seconds: local hours, weekdays, US work days."""
+
+from __future__ import annotations
+
+from datetime import UTC, date, datetime
+from functools import lru_cache
+from zoneinfo import ZoneInfo
+
+import holidays
+import numpy as np
+
+
+@lru_cache(maxsize=16)
+def _zone(name: str) -> ZoneInfo:
+    return ZoneInfo(name)
+
+
+@lru_cache(maxsize=16)
+def _us_holidays(year: int) -> frozenset[date]:
+    return frozenset(holidays.country_holidays("US", years=year))
+
+
+def is_us_holiday(d: date) -> bool:
+    """True on a US federal holiday (observed dates included), as the `holidays` package lists them."""
+    return d in _us_holidays(d.year)
+
+
+@lru_cache(maxsize=65536)
+def _fields(t: float, tz: str) -> tuple[int, int, int, int, int, float]:
+    """(hour, weekday Mon=0, year, month, day, seconds since local midnight) of epoch second t in tz."""
+    dt = datetime.fromtimestamp(t, UTC).astimezone(_zone(tz))
+    seconds = dt.hour * 3600 + dt.minute * 60 + dt.second + dt.microsecond * 1e-6
+    return dt.hour, dt.weekday(), dt.year, dt.month, dt.day, seconds
+
+
+def local_fields(t_utc: np.ndarray, tz: str) -> dict[str, np.ndarray]:
+    """Hour, weekday, month, work-day flag and seconds since midnight for each epoch second."""
+    t_utc = np.atleast_1d(np.asarray(t_utc, np.float64))
+    rows = [_fields(float(t), tz) for t in t_utc]
+    hour, weekday, year, month, day, seconds = (np.array(c) for c in zip(*rows, strict=True))
+    work = np.array(
+        [wd < 5 and not is_us_holiday(date(y, m, d)) for wd, y, m, d in zip(weekday, year, month, day, strict=True)]
+    )
+    return {"hour": hour, "weekday": weekday, "month": month, "work_day": work, "seconds": seconds}
+
+
+def iso_utc(t: float) -> str:
+    """ISO 8601 UTC string of an epoch second."""
+    return datetime.fromtimestamp(float(t), UTC).isoformat()
+
+
+def parse_time(value: str | datetime | float, tz: str = "UTC") -> float:
+    """Epoch seconds of an ISO timestamp (naive ones are read in `tz`), a datetime, or epoch seconds."""
+    if isinstance(value, int | float | np.floating | np.integer):
+        return float(value)
+    dt = datetime.fromisoformat(value) if isinstance(value, str) else value
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=_zone(tz))
+    return dt.timestamp()

@@ -1,0 +1,157 @@
+"""The control-volume thermal grid and sbsim's TF Jacobi solve (spec §2.2–§2.4), batched over B.
+
+Everything is float32, in the same operation order as sbsim's `TFSimulator`, so that iteration
+counts and temperatures match it. One implicit step of `time_step_s` is solved by Jacobi
+iteration from the previous grid until the largest increment is <= `tolerance` K (or `limit`
+iterations); exterior CVs are reset to the outdoor temperature after every iteration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbdata.sim.config import BuildingConfig
+from sbdata.sim.floorplan import FloorPlan
+from sbdata.sim.physics import Physics
+
+F32 = np.float32
+
+
+@dataclass(frozen=True)
+class ThermalGrid:
+    """Per-CV float32 coefficients of the Jacobi update. Arrays are (H, W)."""
+
+    k_left_u: np.ndarray  # W/m2/K: k_left / u
+    k_right_u: np.ndarray
+    k_bottom_v: np.ndarray
+    k_top_v: np.ndarray
+    vz: np.ndarray  # m2: v * z
+    uz: np.ndarray
+    h_horizontal: np.ndarray  # W/m2/K: convection on the exposed left or right face (at most one)
+    h_vertical: np.ndarray  # exposed top or bottom face
+    capacity: np.ndarray  # rho * u * v * c_p * z * c_p (or c_p once), J/K * c_p, before dividing by dt
+    time_step: np.float32
+    exterior: np.ndarray  # bool
+    mirrored: bool
+
+    @property
+    def denominator(self) -> np.ndarray:
+        """Den of spec §2.4 (W/K), as sbsim sums it."""
+        dt1 = self.vz * (self.k_left_u + self.k_right_u + self.h_horizontal)
+        dt2 = self.uz * (self.k_bottom_v + self.k_top_v + self.h_vertical)
+        return dt1 + dt2 + self.capacity / self.time_step
+
+
+def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> ThermalGrid:
+    """Coefficients of sbsim's TF solver for `fp` (materials per CV, half-size boundary CVs)."""
+    shape = fp.shape
+    k = np.full(shape, cfg.air.conductivity, F32)
+    rho = np.full(shape, cfg.air.density, F32)
+    cp = np.full(shape, cfg.air.heat_capacity, F32)
+    wall = cfg.interior_wall
+    w_rho, w_cp = (
+        (wall.heat_capacity, wall.density)
+        if physics.swapped_interior_wall_properties
+        else (
+            wall.density,
+            wall.heat_capacity,
+        )
+    )
+    k[fp.interior_wall], rho[fp.interior_wall], cp[fp.interior_wall] = wall.conductivity, w_rho, w_cp
+    ext = cfg.exterior_wall
+    k[fp.exterior_wall], rho[fp.exterior_wall], cp[fp.exterior_wall] = (
+        ext.conductivity,
+        ext.density,
+        ext.heat_capacity,
+    )
+
+    dx = F32(cfg.cell_size_m)
+    half = F32(cfg.cell_size_m * 0.5)
+    u = np.where(fp.exposed_left | fp.exposed_right, half, dx).astype(F32)
+    v = np.where(fp.exposed_top | fp.exposed_bottom, half, dx).astype(F32)
+    z = F32(cfg.floor_height_m)
+    h = F32(cfg.convection_coefficient)
+    zero = F32(0.0)
+
+    k_left = np.where(fp.exposed_left, zero, k)
+    k_right = np.where(fp.exposed_right, zero, k)
+    k_top = np.where(fp.exposed_top, zero, k)
+    k_bottom = np.where(fp.exposed_bottom, zero, k)
+    capacity = rho * u * v * cp * z
+    if physics.cp_squared_capacity:
+        capacity = capacity * cp
+    return ThermalGrid(
+        k_left_u=k_left / u,
+        k_right_u=k_right / u,
+        k_bottom_v=k_bottom / v,
+        k_top_v=k_top / v,
+        vz=z * v,
+        uz=z * u,
+        h_horizontal=np.where(fp.exposed_left | fp.exposed_right, h, zero),
+        h_vertical=np.where(fp.exposed_top | fp.exposed_bottom, h, zero),
+        capacity=capacity.astype(F32),
+        time_step=F32(cfg.time_step_s),
+        exterior=fp.exterior,
+        mirrored=physics.mirrored_horizontal_neighbours,
+    )
+
+
+def _neighbours(t: np.ndarray, t_inf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """T[i, j+1], T[i, j-1], T[i-1, j], T[i+1, j] for a (b, H, W) batch, padded with T_inf."""
+    pad = np.broadcast_to(t_inf[:, None, None], (t.shape[0], 1, 1))
+    col = np.broadcast_to(pad, (t.shape[0], t.shape[1], 1))
+    row = np.broadcast_to(pad, (t.shape[0], 1, t.shape[2]))
+    east = np.concatenate([t[:, :, 1:], col], axis=2)
+    west = np.concatenate([col, t[:, :, :-1]], axis=2)
+    north = np.concatenate([row, t[:, :-1, :]], axis=1)
+    south = np.concatenate([t[:, 1:, :], row], axis=1)
+    return east, west, north, south
+
+
+def jacobi_solve(
+    grid: ThermalGrid,
+    temp: np.ndarray,
+    input_q: np.ndarray,
+    t_inf: np.ndarray,
+    tolerance: float,
+    limit: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One implicit time step for a batch.
+
+    temp: (B, H, W) float32 grid at the start of the step (K); input_q: (B, H, W) float32 heat (W);
+    t_inf: (B,) outdoor temperature (K). Returns the new grid, the iterations used (B,) and the
+    last iteration's max |increment| (B,), each element iterating until its own convergence.
+    """
+    t_inf = np.asarray(t_inf, F32)
+    denom = grid.denominator
+    stored = grid.capacity * temp / grid.time_step  # nt3, fixed during the step
+    conv_h = grid.h_horizontal * t_inf[:, None, None]
+    conv_v = grid.h_vertical * t_inf[:, None, None]
+    b = temp.shape[0]
+    iterations = np.zeros(b, np.int32)
+    last_delta = np.zeros(b, np.float64)
+    out = temp.copy()
+    active = np.arange(b)
+    current = temp.copy()
+    tol = F32(tolerance)
+    for _ in range(limit):
+        east, west, north, south = _neighbours(current, t_inf[active])
+        left_nb, right_nb = (east, west) if grid.mirrored else (west, east)
+        nt1 = grid.vz * (grid.k_left_u * left_nb + grid.k_right_u * right_nb + conv_h[active])
+        nt2 = grid.uz * (grid.k_bottom_v * south + grid.k_top_v * north + conv_v[active])
+        new = (nt1 + nt2 + stored[active] + input_q[active]) / denom
+        new = np.where(grid.exterior, t_inf[active, None, None], new)
+        delta = np.abs(new - current).reshape(len(active), -1).max(axis=1)
+        iterations[active] += 1
+        last_delta[active] = delta
+        done = delta <= tol
+        if done.any():
+            out[active[done]] = new[done]
+        keep = ~done
+        if not keep.any():
+            return out, iterations, last_delta
+        active, current = active[keep], new[keep]
+    out[active] = current
+    return out, iterations, last_delta

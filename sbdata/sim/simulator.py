@@ -1,0 +1,377 @@
+"""The grid-fidelity SB1 simulator: a static `Building`, a batched `SimState`, and `step`.
+
+One `step` advances B copies of the building by one 300 s step in sbsim's order (spec §1.2):
+thermostats and VAVs from the pre-solve zone means at t_k; the new setpoints; the AHU supply air
+from the pre-solve whole-grid mean and T_inf(t_k); the Jacobi solve with the previous step's VAV
+heat; the within-room shuffle; the VAV outputs (the next step's heat); then the observation-time
+boiler sensor and occupancy query at t_k, and the reward-time accounting at t_{k+1}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sbdata.sim import devices, tariffs
+from sbdata.sim.clock import iso_utc, local_fields
+from sbdata.sim.config import (
+    WATER_HEAT_CAPACITY,
+    BuildingConfig,
+    HvacConfig,
+    OccupancyConfig,
+    RewardConfig,
+    ScheduleConfig,
+)
+from sbdata.sim.errors import SetpointError, WaterBelowOutsideError
+from sbdata.sim.floorplan import FloorPlan, preprocess_plan
+from sbdata.sim.grid import ThermalGrid, build_thermal_grid, jacobi_solve
+from sbdata.sim.occupancy import OccupancyState, new_occupancy, query
+from sbdata.sim.physics import Physics
+from sbdata.sim.reward import productivity_regret, regret_reward
+from sbdata.sim.schedule import comfort_mode, temperature_window
+from sbdata.sim.shuffle import ShuffleTable, build_shuffle_table, shuffle_room_air
+from sbdata.sim.weather import Weather
+
+# Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
+WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
+AIR_SETPOINT_LIMITS_K = (273.15, 323.15)
+
+
+@dataclass(frozen=True)
+class Building:
+    """Everything about a simulated building that does not change while it runs."""
+
+    floorplan: FloorPlan
+    grid: ThermalGrid
+    shuffle: ShuffleTable | None
+    weather: Weather
+    physics: Physics = field(default_factory=Physics)
+    config: BuildingConfig = field(default_factory=BuildingConfig)
+    hvac: HvacConfig = field(default_factory=HvacConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    # Derived lookups for zone means and heat injection.
+    air_cells: np.ndarray = field(default=None, repr=False)  # flat indices sorted by zone
+    zone_starts: np.ndarray = field(default=None, repr=False)
+    zone_counts: np.ndarray = field(default=None, repr=False)
+    diffuser_cells: np.ndarray = field(default=None, repr=False)
+    diffuser_zone: np.ndarray = field(default=None, repr=False)
+    diffuser_share: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def n_zones(self) -> int:
+        return self.floorplan.n_zones
+
+    @property
+    def dt(self) -> float:
+        return self.config.time_step_s
+
+
+def make_building(
+    plan: np.ndarray,
+    weather: Weather,
+    physics: Physics | str = "sbsim",
+    config: BuildingConfig | None = None,
+    hvac: HvacConfig | None = None,
+    schedule: ScheduleConfig | None = None,
+    occupancy: OccupancyConfig | None = None,
+    reward: RewardConfig | None = None,
+) -> Building:
+    """Preprocess `plan` (sbsim's 0/1/2 codes) and build the thermal grid for `physics`."""
+    physics = Physics.named(physics)
+    config = config or BuildingConfig()
+    fp = preprocess_plan(
+        plan,
+        config.cell_size_m,
+        config.diffuser_spacing,
+        config.diffuser_buffer,
+        physics.diffuser_buffer_columns,
+    )
+    grid = build_thermal_grid(fp, config, physics)
+    table = build_shuffle_table(fp, physics.shuffle_distance) if physics.shuffle_probability > 0 else None
+    zone_flat = fp.zone_id.ravel()
+    air = np.flatnonzero(zone_flat >= 0)
+    air = air[np.argsort(zone_flat[air], kind="stable")]
+    counts = np.bincount(zone_flat[air], minlength=fp.n_zones)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    diff = np.flatnonzero(fp.diffuser_weight.ravel() > 0)
+    return Building(
+        floorplan=fp,
+        grid=grid,
+        shuffle=table,
+        weather=weather,
+        physics=physics,
+        config=config,
+        hvac=hvac or HvacConfig(),
+        schedule=schedule or ScheduleConfig(),
+        occupancy=occupancy or OccupancyConfig(),
+        reward=reward or RewardConfig(),
+        air_cells=air,
+        zone_starts=starts,
+        zone_counts=counts,
+        diffuser_cells=diff,
+        diffuser_zone=zone_flat[diff],
+        diffuser_share=fp.diffuser_weight.ravel()[diff],
+    )
+
+
+@dataclass
+class SimState:
+    """Batched dynamic state at time t_k (B buildings). Temperatures in K, heat in W."""
+
+    t: np.ndarray  # (B,) UTC epoch seconds
+    temp: np.ndarray  # (B, H, W) float32 grid
+    zone_q: np.ndarray  # (B, Z) VAV heat waiting to enter the next solve
+    mode: np.ndarray  # (B, Z) thermostat modes
+    comfort_before: np.ndarray  # (B,) schedule state at the previous thermostat update
+    zone_sensor: np.ndarray  # (B, Z) the VAVs' zone_air_temperature reading (0 K at reset)
+    water_setpoint: np.ndarray  # (B,) boiler setpoint in force
+    air_setpoint: np.ndarray  # (B,) AHU heating supply-air setpoint in force
+    water_sensor: np.ndarray  # (B,) boiler supply-water sensor (ramped)
+    tank_change: np.ndarray  # (B,) sensor change at the last read (K)
+    occupancy: OccupancyState
+    shuffle_rngs: list[np.random.Generator]
+    step_count: int = 0
+
+    @property
+    def batch(self) -> int:
+        return self.t.shape[0]
+
+
+def reset(
+    building: Building,
+    start_utc: float | np.ndarray,
+    batch: int = 1,
+    initial_temp: float | np.ndarray = 294.0,
+    seeds: list[int] | None = None,
+) -> SimState:
+    """A fresh state at `start_utc` (epoch seconds) with the grid at `initial_temp`.
+
+    initial_temp: a uniform K value, an (H, W) field or a (B, H, W) batch of fields.
+    seeds: one per building; each seeds its within-room shuffle. Occupancy always uses sbsim's
+    seed (`OccupancyConfig.seed`), so it is the same in every building, as in sbsim.
+    """
+    h, w = building.floorplan.shape
+    temp = np.broadcast_to(np.asarray(initial_temp, np.float32), (batch, h, w)).copy()
+    if not np.all(np.isfinite(temp)):
+        raise ValueError("initial_temp must be finite (K)")
+    seeds = list(range(batch)) if seeds is None else list(seeds)
+    if len(seeds) != batch:
+        raise ValueError(f"need one seed per building: got {len(seeds)} seeds for batch {batch}")
+    z = building.n_zones
+    hv = building.hvac
+    state = SimState(
+        t=np.broadcast_to(np.asarray(start_utc, np.float64), (batch,)).copy(),
+        temp=temp,
+        zone_q=np.zeros((batch, z)),
+        mode=np.zeros((batch, z), np.int8),
+        comfort_before=np.zeros(batch, bool),
+        zone_sensor=np.zeros((batch, z)),
+        water_setpoint=np.full(batch, hv.boiler_reset_setpoint_k),
+        air_setpoint=np.full(batch, 285.0),
+        water_sensor=np.full(batch, hv.boiler_reset_setpoint_k),
+        tank_change=np.zeros(batch),
+        occupancy=new_occupancy(building.occupancy, z, [building.occupancy.seed] * batch),
+        shuffle_rngs=[np.random.default_rng(s) for s in seeds],
+    )
+    if building.physics.occupancy_double_query:
+        # The reset observation's occupancy query (t_0 - 5 min): creates occupants, may draw.
+        query(state.occupancy, state.t - building.dt, building.occupancy, building.dt)
+    return state
+
+
+def zone_means(building: Building, temp: np.ndarray) -> np.ndarray:
+    """Mean air temperature of every zone (B, Z), K: float32 means in row-major cell order, as sbsim's."""
+    cells = temp.reshape(temp.shape[0], -1)[:, building.air_cells]
+    ends = building.zone_starts + building.zone_counts
+    means = [cells[:, s:e].mean(axis=1) for s, e in zip(building.zone_starts, ends, strict=True)]
+    return np.stack(means, axis=1).astype(np.float64)
+
+
+def _recirculation(building: Building, temp: np.ndarray) -> np.ndarray:
+    """Air-handler return temperature (B,) float32: the whole grid's mean (sbsim) or the zones' air."""
+    flat = temp.reshape(temp.shape[0], -1)
+    return flat.mean(axis=1) if building.physics.recirculation_whole_grid else flat[:, building.air_cells].mean(axis=1)
+
+
+def _heat_grid(building: Building, zone_q: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    q = np.zeros((shape[0], shape[1] * shape[2]), np.float32)
+    q[:, building.diffuser_cells] = (zone_q[:, building.diffuser_zone] * building.diffuser_share).astype(np.float32)
+    return q.reshape(shape)
+
+
+def check_setpoints(water_k: np.ndarray, air_k: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """Native setpoints as (B,) float64, or a `SetpointError` naming the bad value."""
+    out = []
+    for name, value, (lo, hi) in (
+        ("water", water_k, WATER_SETPOINT_LIMITS_K),
+        ("air", air_k, AIR_SETPOINT_LIMITS_K),
+    ):
+        arr = np.asarray(value, np.float64)
+        if arr.ndim == 0:
+            arr = np.full(batch, float(arr))
+        if arr.shape != (batch,):
+            raise SetpointError(f"{name} setpoint must be a scalar or shape ({batch},), got shape {arr.shape}")
+        bad = ~np.isfinite(arr) | (arr < lo) | (arr > hi)
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            raise SetpointError(
+                f"{name} setpoint {arr[b]!r} K (building {b}) is not allowed: it must be a finite value "
+                f"in [{lo}, {hi}] K"
+            )
+        out.append(arr)
+    return out[0], out[1]
+
+
+def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.ndarray]:
+    """Advance `state` by one step in place with native setpoints (K); return the step's outputs.
+
+    water_k: boiler supply-water setpoint; air_k: AHU supply-air heating setpoint; each a scalar
+    or (B,). Outputs are (B,) or (B, Z) arrays; energies are rates in W over the step, costs in
+    USD and carbon in kg CO2 for the step. Raises `WaterBelowOutsideError` like sbsim's assert.
+    """
+    ph, hv, dt = building.physics, building.hvac, building.dt
+    batch = state.batch
+    water_k, air_k = check_setpoints(water_k, air_k, batch)
+    t0, t1 = state.t, state.t + dt
+
+    # Setup at t_k: thermostats and VAV settings from the pre-solve zone means.
+    zone_pre = zone_means(building, state.temp)
+    comfort0 = comfort_mode(t0, building.schedule)
+    heat_sp0, cool_sp0 = temperature_window(comfort0, building.schedule)
+    state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
+    state.comfort_before = comfort0
+    state.zone_sensor = zone_pre
+    damper, valve = devices.vav_settings(state.mode)
+    state.water_setpoint, state.air_setpoint = water_k, air_k
+
+    # Execute: AHU supply air, solve, shuffle, VAV outputs.
+    t_rec0 = _recirculation(building, state.temp)
+    t_inf0 = building.weather.temperature(t0)
+    t_mix0, t_sa0 = devices.ahu_supply_air(t_rec0, t_inf0, air_k, hv)
+    discharge = devices.vav_discharge(damper, valve, t_sa0, water_k, hv, ph.vav_discharge_above_water)
+    q_zone = devices.vav_heat(damper, discharge, zone_pre, hv)
+    solve_q = state.zone_q if ph.heat_lag_one_step else q_zone
+    temp, iterations, last_delta = jacobi_solve(
+        building.grid,
+        state.temp,
+        _heat_grid(building, solve_q, state.temp.shape),
+        t_inf0,
+        ph.convergence_tolerance_k,
+        ph.iteration_limit,
+    )
+    if building.shuffle is not None:
+        for b in range(batch):
+            shuffle_room_air(temp[b].reshape(-1), building.shuffle, ph.shuffle_probability, state.shuffle_rngs[b])
+    state.temp = temp
+    state.zone_q = q_zone
+    flow = devices.ahu_flow(damper, hv)
+    water_flow = (valve * hv.vav_max_water_flow).sum(axis=1)
+    if ph.boiler_return_from_discharge_air:
+        return_k = devices.boiler_return_temp(valve, discharge)
+    else:
+        reheat = valve * hv.vav_max_water_flow * WATER_HEAT_CAPACITY * (water_k[:, None] - t_sa0[:, None])
+        return_k = devices.boiler_return_temp_water_side(valve, t_sa0, water_k, reheat, hv)
+    state.t = t1
+    state.step_count += 1
+
+    # Observation at t_{k+1}: the boiler sensor ramps, occupancy query #1 at t_k.
+    begin = state.water_sensor
+    state.water_sensor = devices.ramp_water_sensor(begin, water_k, np.full(batch, dt), hv)
+    state.tank_change = state.water_sensor - begin
+    occ_obs = query(state.occupancy, t0, building.occupancy, dt) if ph.occupancy_double_query else None
+
+    # Reward at t_{k+1}.
+    zone_post = zone_means(building, temp)
+    comfort1 = comfort_mode(t1, building.schedule)
+    heat_sp1, cool_sp1 = temperature_window(comfort1, building.schedule)
+    occ = query(state.occupancy, t1, building.occupancy, dt)
+    if occ_obs is None:
+        occ_obs = occ
+    t_rec1 = _recirculation(building, temp)
+    t_inf1 = building.weather.temperature(t1)
+    t_mix1, t_sa1 = devices.ahu_supply_air(t_rec1, t_inf1, air_k, hv)
+    blower = devices.blower_power(flow, hv)
+    q_ahu = devices.ahu_thermal_power(flow, t_sa1, t_mix1)
+    pump = devices.pump_power(water_flow, hv)
+    supply_water = np.where(water_k > return_k, water_k, return_k)
+    below = supply_water < t_inf1
+    if below.any():
+        b = int(np.flatnonzero(below)[0])
+        raise WaterBelowOutsideError(supply_water[b], t_inf1[b], iso_utc(t1[b]), b)
+    flow_heat = WATER_HEAT_CAPACITY * water_flow * (supply_water - return_k)
+    tank_loss = devices.tank_loss_coefficient(hv) * (supply_water - t_inf1)
+    tank_mass = hv.tank_water_capacity_m3 * (1.0 if ph.boiler_tank_without_density else 1000.0)
+    tank_heat = WATER_HEAT_CAPACITY * tank_mass * state.tank_change / dt
+    gas = np.maximum(flow_heat + tank_loss + tank_heat, 0.0)
+    electricity = blower + np.abs(q_ahu) + pump
+
+    f = local_fields(t1, "UTC" if ph.utc_tariff_clock else building.schedule.time_zone)
+    price_e = tariffs.electricity_usd_per_j(f["hour"], f["work_day"])
+    price_g = tariffs.gas_usd_per_j(f["month"])
+    co2_e = tariffs.electricity_co2_kg_per_j(f["hour"])
+    co2_g = tariffs.gas_co2_kg_per_j()
+    rc = building.reward
+    elec_c = np.minimum(electricity, rc.max_electricity_rate_w)
+    gas_c = np.minimum(gas, rc.max_natural_gas_rate_w)
+    c2 = (price_e * elec_c + price_g * gas_c) / (
+        price_e * rc.max_electricity_rate_w + price_g * rc.max_natural_gas_rate_w
+    )
+    c3 = (co2_e * elec_c + co2_g * gas_c) / (co2_e * rc.max_electricity_rate_w + co2_g * rc.max_natural_gas_rate_w)
+    c1, productivity = productivity_regret(zone_post, occ, heat_sp1, cool_sp1, dt, rc)
+    occupied = occ > 0
+    outside = (zone_post < heat_sp1[:, None]) | (zone_post > cool_sp1[:, None])
+
+    return {
+        "t_start": t0,
+        "t_end": t1,
+        "iterations": iterations,
+        "jacobi_final_max_delta": last_delta,
+        "outside_temp_solve": t_inf0,
+        "t_rec_solve": t_rec0.astype(np.float64),
+        "t_mix_solve": t_mix0,
+        "t_supply_air_solve": t_sa0,
+        "outside_temp_reward": t_inf1,
+        "t_rec_reward": t_rec1.astype(np.float64),
+        "t_mix_reward": t_mix1,
+        "t_supply_air_reward": t_sa1,
+        "water_setpoint_k": water_k,
+        "air_setpoint_k": air_k,
+        "zone_temp_pre": zone_pre,
+        "zone_temp_post": zone_post,
+        "tstat_mode": state.mode.copy(),
+        "damper": damper,
+        "reheat_valve": valve,
+        "q_zone_w": q_zone,
+        "zone_discharge_air_temp": discharge,
+        "ahu_air_flow": flow,
+        "blower_power_w": blower,
+        "q_ahu_w": q_ahu,
+        "pump_power_w": pump,
+        "boiler_gas_w": gas,
+        "electricity_rate_w": electricity,
+        "boiler_return_water_temp": return_k,
+        "boiler_total_water_flow": water_flow,
+        "boiler_heating_request_count": valve.sum(axis=1),
+        "boiler_supply_water_sensor": state.water_sensor.copy(),
+        "occupancy_obs": occ_obs,
+        "occupancy_reward": occ,
+        "comfort_mode_tk": comfort0,
+        "comfort_mode_tk1": comfort1,
+        "heating_sp_reward": heat_sp1,
+        "cooling_sp_reward": cool_sp1,
+        "C1": c1,
+        "C2": c2,
+        "C3": c3,
+        "reward": regret_reward(c1, c2, c3, rc),
+        "electricity_cost_usd": price_e * electricity * dt,
+        "electricity_cost_capped_usd": price_e * elec_c * dt,
+        "gas_cost_usd": price_g * gas * dt,
+        "co2_kg": (co2_e * electricity + co2_g * gas) * dt,
+        "co2_capped_kg": (co2_e * elec_c + co2_g * gas_c) * dt,
+        "productivity_usd": productivity,
+        "occupied_zones": occupied.sum(axis=1),
+        "comfort_violations": (occupied & outside).sum(axis=1),
+    }

@@ -1,0 +1,115 @@
+"""Outdoor temperature: replay of sbsim-format CSV files and sbsim's diurnal sinusoid (spec §4)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from sbdata.sim.clock import iso_utc, local_fields
+from sbdata.sim.errors import WeatherError
+
+
+@dataclass(frozen=True)
+class ReplayWeather:
+    """Linear interpolation of an hourly `Time` (YYYYMMDD-HHMM, UTC) / `TempF` series, in K.
+
+    `max_gap_s` is the longest gap between samples that may be interpolated across (sbsim
+    interpolates across any gap; the SB1 file's longest is 6 h).
+    """
+
+    times: np.ndarray  # epoch seconds, increasing
+    temps_k: np.ndarray
+    source: str = ""
+    max_gap_s: float = 6 * 3600.0
+
+    @classmethod
+    def from_csv(cls, path: str | Path, max_gap_s: float = 6 * 3600.0) -> ReplayWeather:
+        path = Path(path)
+        if not path.is_file():
+            raise WeatherError(f"weather file {str(path)!r} does not exist")
+        frame = pd.read_csv(path)
+        missing = {"Time", "TempF"} - set(frame.columns)
+        if missing:
+            raise WeatherError(
+                f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: sbsim-format files need "
+                "'Time' (YYYYMMDD-HHMM, UTC) and 'TempF' (degrees Fahrenheit)"
+            )
+        try:
+            stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
+        except (ValueError, TypeError) as exc:
+            raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
+        temp_f = pd.to_numeric(frame["TempF"], errors="coerce").to_numpy(np.float64)
+        if not np.all(np.isfinite(temp_f)):
+            row = int(np.flatnonzero(~np.isfinite(temp_f))[0])
+            raise WeatherError(f"weather file {str(path)!r}: TempF is not a number in data row {row}")
+        times = ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
+        order = np.argsort(times, kind="stable")
+        times, temp_f = times[order], temp_f[order]
+        if np.any(np.diff(times) == 0):
+            raise WeatherError(f"weather file {str(path)!r} repeats a timestamp")
+        return cls(times, (temp_f - 32.0) * 5.0 / 9.0 + 273.15, str(path), max_gap_s)
+
+    def temperature(self, t_utc: np.ndarray) -> np.ndarray:
+        """Outdoor temperature (K) at epoch seconds `t_utc`; errors outside the file or across long gaps."""
+        t = np.asarray(t_utc, np.float64)
+        lo, hi = self.times[0], self.times[-1]
+        if np.any(t < lo) or np.any(t > hi):
+            bad = float(t[(t < lo) | (t > hi)].flat[0])
+            raise WeatherError(
+                f"time {iso_utc(bad)} is outside the weather data {self.source!r}, which covers "
+                f"{iso_utc(lo)} to {iso_utc(hi)}"
+            )
+        idx = np.clip(np.searchsorted(self.times, t, side="right"), 1, len(self.times) - 1)
+        gap = self.times[idx] - self.times[idx - 1]
+        on_sample = np.isin(t, self.times)
+        if np.any((gap > self.max_gap_s) & ~on_sample):
+            k = int(np.flatnonzero(((gap > self.max_gap_s) & ~on_sample).ravel())[0])
+            i = int(idx.ravel()[k])
+            raise WeatherError(
+                f"time {iso_utc(float(t.ravel()[k]))} falls in a {gap.ravel()[k] / 3600:.1f} h gap of "
+                f"{self.source!r} ({iso_utc(self.times[i - 1])} to {iso_utc(self.times[i])}); at most "
+                f"{self.max_gap_s / 3600:.1f} h may be interpolated"
+            )
+        return np.interp(t, self.times, self.temps_k)
+
+
+@dataclass(frozen=True)
+class SinusoidWeather:
+    """sbsim's diurnal sinusoid: `low_k` at midnight, `high_k` at noon.
+
+    `clock` chooses whose midnight: "local" (in `time_zone`, what a scenario means) or "utc" (what
+    sbsim computes when handed naive UTC time, as the reference winter runs had to: its low then
+    falls at 16:00 PST). sbsim's day-of-year `special_days` are not modelled.
+    """
+
+    low_k: float = 273.0
+    high_k: float = 283.0
+    clock: str = "local"
+    time_zone: str = "US/Pacific"
+
+    def __post_init__(self) -> None:
+        if self.clock not in ("local", "utc"):
+            raise WeatherError(f"sinusoid clock must be 'local' or 'utc', got {self.clock!r}")
+        if not (math.isfinite(self.low_k) and math.isfinite(self.high_k) and self.low_k <= self.high_k):
+            raise WeatherError(f"sinusoid needs finite low_k <= high_k, got {self.low_k}, {self.high_k}")
+
+    def temperature(self, t_utc: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_utc, np.float64)
+        if self.clock == "utc":
+            seconds = np.mod(t, 86400.0)
+        else:
+            seconds = local_fields(t.ravel(), self.time_zone)["seconds"].reshape(t.shape)
+        theta = 2.0 * np.pi * seconds / 86400.0 - np.pi / 2.0
+        return self.low_k + (self.high_k - self.low_k) * (np.sin(theta) + 1.0) / 2.0
+
+
+Weather = ReplayWeather | SinusoidWeather
+
+
+def utc_datetime(t: float) -> datetime:
+    return datetime.fromtimestamp(float(t), UTC)
