@@ -172,11 +172,6 @@ def preprocess_plan(
     exterior_wall = shell | (ndimage.binary_dilation(shell, _THICKEN) & walls)
     interior_wall = walls & ~exterior_wall
 
-    labels, n_zones = ndimage.label(plan == AIR, _CROSS)
-    if n_zones == 0:
-        raise FloorPlanError("the floor plan has no zones: it holds no interior-air cells (code 0)")
-    zone_id = (labels - 1).astype(np.int32)
-
     # Neighbours that are not exterior space (off the grid counts as exterior).
     inside = ~outside
     has_up = _shifted(inside, -1, 0, False)
@@ -194,6 +189,11 @@ def preprocess_plan(
             "sides and no other exterior neighbours; sbsim's solver cannot classify it. Thicken the wall "
             "or fill the gap"
         )
+
+    labels, n_zones = ndimage.label(plan == AIR, _CROSS)
+    if n_zones == 0:
+        raise FloorPlanError("the floor plan has no zones: it holds no interior-air cells (code 0)")
+    zone_id = (labels - 1).astype(np.int32)
 
     diffuser_weight = np.zeros(plan.shape, np.float32)
     order = np.argsort(zone_id, axis=None, kind="stable")

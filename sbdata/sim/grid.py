@@ -98,18 +98,6 @@ def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> 
     )
 
 
-def _neighbours(t: np.ndarray, t_inf: np.ndarray) -> tuple[np.ndarray, ...]:
-    """T[i, j+1], T[i, j-1], T[i-1, j], T[i+1, j] for a (b, H, W) batch, padded with T_inf."""
-    pad = np.broadcast_to(t_inf[:, None, None], (t.shape[0], 1, 1))
-    col = np.broadcast_to(pad, (t.shape[0], t.shape[1], 1))
-    row = np.broadcast_to(pad, (t.shape[0], 1, t.shape[2]))
-    east = np.concatenate([t[:, :, 1:], col], axis=2)
-    west = np.concatenate([col, t[:, :, :-1]], axis=2)
-    north = np.concatenate([row, t[:, :-1, :]], axis=1)
-    south = np.concatenate([t[:, 1:, :], row], axis=1)
-    return east, west, north, south
-
-
 def jacobi_solve(
     grid: ThermalGrid,
     temp: np.ndarray,
@@ -122,36 +110,62 @@ def jacobi_solve(
 
     temp: (B, H, W) float32 grid at the start of the step (K); input_q: (B, H, W) float32 heat (W);
     t_inf: (B,) outdoor temperature (K). Returns the new grid, the iterations used (B,) and the
-    last iteration's max |increment| (B,), each element iterating until its own convergence.
+    last iteration's max |increment| (B,), each building iterating until its own convergence.
     """
-    t_inf = np.asarray(t_inf, F32)
+    b, h, w = temp.shape
+    t_inf = np.asarray(t_inf, F32).reshape(b)
+    t_col = t_inf[:, None, None]
     denom = grid.denominator
     stored = grid.capacity * temp / grid.time_step  # nt3, fixed during the step
-    conv_h = grid.h_horizontal * t_inf[:, None, None]
-    conv_v = grid.h_vertical * t_inf[:, None, None]
-    b = temp.shape[0]
+    conv_h = grid.h_horizontal * t_col
+    conv_v = grid.h_vertical * t_col
+    exterior = np.broadcast_to(grid.exterior, temp.shape)
+    # Two padded buffers (border = T_inf, as sbsim pads its shifts); neighbours are views.
+    bufs = [np.empty((b, h + 2, w + 2), F32) for _ in range(2)]
+    for buf in bufs:
+        buf[:] = t_col
+    bufs[0][:, 1:-1, 1:-1] = temp
+    acc, tmp, delta = (np.empty(temp.shape, F32) for _ in range(3))
     iterations = np.zeros(b, np.int32)
     last_delta = np.zeros(b, np.float64)
     out = temp.copy()
-    active = np.arange(b)
-    current = temp.copy()
+    active = np.ones(b, bool)
     tol = F32(tolerance)
+    cur = 0
     for _ in range(limit):
-        east, west, north, south = _neighbours(current, t_inf[active])
+        src, dst = bufs[cur], bufs[1 - cur]
+        east, west = src[:, 1:-1, 2:], src[:, 1:-1, :-2]
+        north, south = src[:, :-2, 1:-1], src[:, 2:, 1:-1]
         left_nb, right_nb = (east, west) if grid.mirrored else (west, east)
-        nt1 = grid.vz * (grid.k_left_u * left_nb + grid.k_right_u * right_nb + conv_h[active])
-        nt2 = grid.uz * (grid.k_bottom_v * south + grid.k_top_v * north + conv_v[active])
-        new = (nt1 + nt2 + stored[active] + input_q[active]) / denom
-        new = np.where(grid.exterior, t_inf[active, None, None], new)
-        delta = np.abs(new - current).reshape(len(active), -1).max(axis=1)
+        current = src[:, 1:-1, 1:-1]
+        new = dst[:, 1:-1, 1:-1]
+        # nt1 = vz * (k_l/u * T_l + k_r/u * T_r + h * T_inf), in sbsim's order of operations
+        np.multiply(grid.k_left_u, left_nb, out=acc)
+        np.multiply(grid.k_right_u, right_nb, out=tmp)
+        acc += tmp
+        acc += conv_h
+        acc *= grid.vz
+        # nt2 = uz * (k_b/v * T_below + k_t/v * T_above + h * T_inf)
+        np.multiply(grid.k_bottom_v, south, out=tmp)
+        np.multiply(grid.k_top_v, north, out=delta)
+        tmp += delta
+        tmp += conv_v
+        tmp *= grid.uz
+        acc += tmp
+        acc += stored
+        acc += input_q
+        np.divide(acc, denom, out=new)
+        np.copyto(new, t_col, where=exterior)
+        np.subtract(new, current, out=delta)
+        np.abs(delta, out=delta)
+        step_delta = delta.reshape(b, -1).max(axis=1)
         iterations[active] += 1
-        last_delta[active] = delta
-        done = delta <= tol
-        if done.any():
-            out[active[done]] = new[done]
-        keep = ~done
-        if not keep.any():
+        last_delta[active] = step_delta[active]
+        done = active & (step_delta <= tol)
+        out[done] = new[done]
+        active &= ~done
+        cur = 1 - cur
+        if not active.any():
             return out, iterations, last_delta
-        active, current = active[keep], new[keep]
-    out[active] = current
+    out[active] = bufs[cur][active, 1:-1, 1:-1]
     return out, iterations, last_delta

@@ -24,8 +24,8 @@ from sbdata.sim.floorplan import FloorPlan
 class ShuffleTable:
     """Candidate partners per room CV. `cells` are flat grid indices in row-major order."""
 
-    cells: np.ndarray  # (N,) int64 flat index of each room CV
-    candidates: np.ndarray  # (N, K) int64 flat index of partner candidates, valid ones first
+    cells: np.ndarray  # (N,) int32 flat index of each room CV
+    candidates: np.ndarray  # (N, K) int32 flat index of partner candidates, valid ones first
     counts: np.ndarray  # (N,) number of valid candidates (>= 1: the CV itself)
 
 
@@ -33,25 +33,25 @@ def build_shuffle_table(fp: FloorPlan, distance: int) -> ShuffleTable:
     """Candidates for every air CV: same-room CVs at squared offset <= `distance` in a [-d, d) window."""
     h, w = fp.shape
     zone = fp.zone_id
-    cells = np.flatnonzero(zone.ravel() >= 0)
+    cells = np.flatnonzero(zone.ravel() >= 0).astype(np.int32)
     rows, cols = np.divmod(cells, w)
+    own = zone.ravel()[cells]
     offsets = [
         (di, dj)
         for di in range(-distance, distance)
         for dj in range(-distance, distance)
         if di * di + dj * dj <= distance
     ]
-    cand = np.full((len(cells), len(offsets)), -1, np.int64)
+    cand = np.full((len(cells), len(offsets)), -1, np.int32)
     for k, (di, dj) in enumerate(offsets):
         r, c = rows + di, cols + dj
         ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-        same = np.zeros(len(cells), bool)
-        same[ok] = zone[r[ok], c[ok]] == zone[rows[ok], cols[ok]]
-        cand[same, k] = r[same] * w + c[same]
+        ok[ok] = zone[r[ok], c[ok]] == own[ok]
+        cand[ok, k] = r[ok] * w + c[ok]
     # Valid candidates first, keeping sbsim's scan order (row offset, then column offset).
     order = np.argsort(cand < 0, axis=1, kind="stable")
     cand = np.take_along_axis(cand, order, axis=1)
-    counts = (cand >= 0).sum(axis=1)
+    counts = (cand >= 0).sum(axis=1).astype(np.int32)
     return ShuffleTable(cells=cells, candidates=cand, counts=counts)
 
 
@@ -61,21 +61,22 @@ def shuffle_room_air(temp: np.ndarray, table: ShuffleTable, p: float, rng: np.ra
     if p <= 0 or n == 0:
         return
     chosen = np.arange(n) if p >= 1 else np.flatnonzero(rng.random(n) <= p)
-    pick = np.floor(rng.random(len(chosen)) * table.counts[chosen]).astype(np.int64)
+    pick = (rng.random(len(chosen)) * table.counts[chosen]).astype(np.int32)
     a = table.cells[chosen]
     b = table.candidates[chosen, pick]
     real = a != b  # a CV paired with itself swaps nothing and commutes with everything
     a, b = a[real], b[real]
-    order = rng.permutation(len(a))
-    a, b = a[order], b[order]
-    key = np.arange(len(a))
-    first = np.full(temp.shape[0], np.iinfo(np.int64).max, np.int64)
+    # A uniformly random order of the swaps: random keys, ties broken by position (unique keys).
+    shift = max(int(len(a)).bit_length(), 1)
+    key = (rng.integers(0, 1 << (62 - shift), len(a), dtype=np.int64) << shift) + np.arange(len(a))
+    big = np.iinfo(np.int64).max
+    first = np.full(temp.shape[0], big, np.int64)  # smallest pending key touching each CV
     while len(a):
-        first[a] = np.iinfo(np.int64).max
-        first[b] = np.iinfo(np.int64).max
-        np.minimum.at(first, a, key)
+        first[b] = big
+        first[a] = key  # every CV starts at most one swap, so these writes never collide
         np.minimum.at(first, b, key)
         ready = (first[a] == key) & (first[b] == key)
         ra, rb = a[ready], b[ready]
-        temp[ra], temp[rb] = temp[rb], temp[ra].copy()
-        a, b, key = a[~ready], b[~ready], key[~ready]
+        temp[ra], temp[rb] = temp[rb], temp[ra]
+        pending = ~ready
+        a, b, key = a[pending], b[pending], key[pending]

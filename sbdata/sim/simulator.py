@@ -186,8 +186,8 @@ def zone_means(building: Building, temp: np.ndarray) -> np.ndarray:
     """Mean air temperature of every zone (B, Z), K: float32 means in row-major cell order, as sbsim's."""
     cells = temp.reshape(temp.shape[0], -1)[:, building.air_cells]
     ends = building.zone_starts + building.zone_counts
-    means = [cells[:, s:e].mean(axis=1) for s, e in zip(building.zone_starts, ends, strict=True)]
-    return np.stack(means, axis=1).astype(np.float64)
+    spans = list(zip(building.zone_starts, ends, strict=True))
+    return np.array([[row[s:e].mean() for s, e in spans] for row in cells], np.float64)
 
 
 def _recirculation(building: Building, temp: np.ndarray) -> np.ndarray:
@@ -218,7 +218,7 @@ def check_setpoints(water_k: np.ndarray, air_k: np.ndarray, batch: int) -> tuple
         if bad.any():
             b = int(np.flatnonzero(bad)[0])
             raise SetpointError(
-                f"{name} setpoint {arr[b]!r} K (building {b}) is not allowed: it must be a finite value "
+                f"{name} setpoint {float(arr[b])} K (building {b}) is not allowed: it must be a finite value "
                 f"in [{lo}, {hi}] K"
             )
         out.append(arr)
