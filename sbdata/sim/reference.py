@@ -127,13 +127,16 @@ def reference_totals(run: ReferenceRun) -> dict[str, float]:
 def compare(ours: dict[str, np.ndarray], theirs: dict[str, np.ndarray]) -> dict[str, float]:
     """Errors of `ours` (replay outputs) against `theirs` (a reference run's arrays).
 
-    zone_t_*: |ΔT| statistics of post-solve zone means (K) over all zone-steps; modes_equal:
+    zone_t_*: |ΔT| statistics of post-solve zone means (K) over all zone-steps (and the mean
+    signed ΔT, ours minus theirs, to expose a bias); modes_equal:
     fraction of equal thermostat modes; iterations_equal: fraction of steps with equal Jacobi
     counts; *_rel: relative error of the day's totals; max_rel_<rate>: worst per-step relative error.
     """
     n = len(ours["zone_temp_post"])
-    dz = np.abs(ours["zone_temp_post"] - theirs["zone_temp_post"][:n])
+    signed = ours["zone_temp_post"] - theirs["zone_temp_post"][:n]
+    dz = np.abs(signed)
     result = {
+        "zone_t_mean_signed_k": float(signed.mean()),
         "zone_t_median_k": float(np.median(dz)),
         "zone_t_p99_k": float(np.percentile(dz, 99)),
         "zone_t_max_k": float(dz.max()),

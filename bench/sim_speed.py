@@ -1,0 +1,90 @@
+"""Seconds per step and peak memory of the grid simulator on the three sbsim reference plan sizes.
+
+    python bench/sim_speed.py [--steps 21] [--plans 0.25 0.5 1.0]
+
+Each plan runs in its own process (so its peak RSS is its own), with sbsim's speed-measurement
+setup: fixed action 310 K / 285 K, replay weather from 2023-07-06 07:00 UTC (00:00 PDT), one untimed
+warm-up step, then `--steps` timed steps. The baseline is sbsim on this machine type
+(`shared/reference/sbsim/README.md`, "Speed of sbsim"): simulator-only seconds per step, peak RSS
+and mean Jacobi iterations per step over its window; the ratios printed are sbsim / sbdata.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+SBSIM = {  # plan: (s/step simulator only, s/step RL path, peak RSS GB, mean iterations/step)
+    "0.25": (0.30, 0.39, 0.93, 15.5),
+    "0.5": (1.01, 1.11, 1.40, 17.7),
+    "1.0": (4.08, 4.75, 3.49, 18.3),
+}
+
+
+def measure(plan_name: str, steps: int) -> dict:
+    from sbdata.sim.simulator import make_building, reset, step
+    from sbdata.sim.weather import ReplayWeather
+
+    plan = np.load(SHARED / "reference/sbsim" / f"plan_{plan_name}.npy")
+    weather = ReplayWeather.from_csv(SHARED / "data/local_weather_moffett_field_20230701_20231122.csv")
+    t = time.perf_counter()
+    building = make_building(plan, weather)
+    build_s = time.perf_counter() - t
+    state = reset(building, 1688626800.0, 1, 294.0, seeds=[0])
+    step(building, state, 310.0, 285.0)  # warm-up, untimed
+    iterations = []
+    t = time.perf_counter()
+    for _ in range(steps):
+        iterations.append(int(step(building, state, 310.0, 285.0)["iterations"][0]))
+    per_step = (time.perf_counter() - t) / steps
+    peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
+    return {
+        "plan": plan_name,
+        "cells": int(plan.size),
+        "build_s": build_s,
+        "s_per_step": per_step,
+        "peak_rss_gb": peak_gb,
+        "mean_iterations": float(np.mean(iterations)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=21, help="timed steps after the warm-up (default 21)")
+    parser.add_argument("--plans", nargs="*", default=list(SBSIM), help="plan sizes (default 0.25 0.5 1.0)")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(measure(args.child, args.steps)))
+        return
+    header = f"{'plan':>5} {'cells':>8} {'s/step':>8} {'sbsim s/step':>12} {'speed-up':>9} {'RL-path x':>9} "
+    header += f"{'peak GB':>8} {'sbsim GB':>8} {'iters':>6} {'sbsim iters':>11}"
+    print(header)
+    for name in args.plans:
+        out = subprocess.run(
+            [sys.executable, __file__, "--child", name, "--steps", str(args.steps)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        sim, rl, gb, iters = SBSIM[name]
+        print(
+            f"{name:>5} {r['cells']:>8} {r['s_per_step']:>8.3f} {sim:>12.2f} {sim / r['s_per_step']:>8.1f}x "
+            f"{rl / r['s_per_step']:>8.1f}x {r['peak_rss_gb']:>8.2f} {gb:>8.2f} {r['mean_iterations']:>6.1f} "
+            f"{iters:>11.1f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main()
