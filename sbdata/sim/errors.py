@@ -32,5 +32,5 @@ class WaterBelowOutsideError(SimulationError):
         super().__init__(
             f"water_temp {self.water_temp_k:.2f} K < outside_temp {self.outside_temp_k:.2f} K "
             f"at {time_utc} (building {batch_index}): the boiler's supply water may not be colder "
-            "than the outside air; raise the water setpoint or use clip_water_to_outside"
+            "than the outside air; raise the water setpoint"
         )

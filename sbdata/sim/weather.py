@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -109,7 +108,3 @@ class SinusoidWeather:
 
 
 Weather = ReplayWeather | SinusoidWeather
-
-
-def utc_datetime(t: float) -> datetime:
-    return datetime.fromtimestamp(float(t), UTC)
