@@ -35,13 +35,7 @@ class ThermalGrid:
     time_step: np.float32
     exterior: np.ndarray  # bool
     mirrored: bool
-
-    @property
-    def denominator(self) -> np.ndarray:
-        """Den of spec §2.4 (W/K), as sbsim sums it."""
-        dt1 = self.vz * (self.k_left_u + self.k_right_u + self.h_horizontal)
-        dt2 = self.uz * (self.k_bottom_v + self.k_top_v + self.h_vertical)
-        return dt1 + dt2 + self.capacity / self.time_step
+    denominator: np.ndarray  # Den of spec §2.4 (W/K), summed in sbsim's order
 
 
 def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> ThermalGrid:
@@ -82,19 +76,29 @@ def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> 
     capacity = rho * u * v * cp * z
     if physics.cp_squared_capacity:
         capacity = capacity * cp
+    capacity = capacity.astype(F32)
+    time_step = F32(cfg.time_step_s)
+    k_left_u, k_right_u, k_bottom_v, k_top_v = k_left / u, k_right / u, k_bottom / v, k_top / v
+    vz, uz = z * v, z * u
+    h_horizontal = np.where(fp.exposed_left | fp.exposed_right, h, zero)
+    h_vertical = np.where(fp.exposed_top | fp.exposed_bottom, h, zero)
+    denominator = (
+        vz * (k_left_u + k_right_u + h_horizontal) + uz * (k_bottom_v + k_top_v + h_vertical) + capacity / time_step
+    )
     return ThermalGrid(
-        k_left_u=k_left / u,
-        k_right_u=k_right / u,
-        k_bottom_v=k_bottom / v,
-        k_top_v=k_top / v,
-        vz=z * v,
-        uz=z * u,
-        h_horizontal=np.where(fp.exposed_left | fp.exposed_right, h, zero),
-        h_vertical=np.where(fp.exposed_top | fp.exposed_bottom, h, zero),
-        capacity=capacity.astype(F32),
-        time_step=F32(cfg.time_step_s),
+        k_left_u=k_left_u,
+        k_right_u=k_right_u,
+        k_bottom_v=k_bottom_v,
+        k_top_v=k_top_v,
+        vz=vz,
+        uz=uz,
+        h_horizontal=h_horizontal,
+        h_vertical=h_vertical,
+        capacity=capacity,
+        time_step=time_step,
         exterior=fp.exterior,
         mirrored=physics.mirrored_horizontal_neighbours,
+        denominator=denominator,
     )
 
 

@@ -153,10 +153,9 @@ def compare(ours: dict[str, np.ndarray], theirs: dict[str, np.ndarray]) -> dict[
         result[f"{ours_key}_rel"] = abs(float(ours[ours_key].sum()) - ref) / abs(ref)
     for key in ("blower_power_w", "pump_power_w", "q_ahu_w", "boiler_gas_w"):
         ref = theirs[REFERENCE_KEYS[key]][:n]
-        mine = ours[key] if key != "boiler_gas_w" else ours[key]
         ref = np.maximum(ref, 0.0) if key == "boiler_gas_w" else ref
         scale = np.maximum(np.abs(ref), 1.0)
-        result[f"max_rel_{key}"] = float(np.max(np.abs(mine - ref) / scale))
+        result[f"max_rel_{key}"] = float(np.max(np.abs(ours[key] - ref) / scale))
     return result
 
 

@@ -126,6 +126,7 @@ class SimState:
     zone_q: np.ndarray  # (B, Z) VAV heat waiting to enter the next solve
     mode: np.ndarray  # (B, Z) thermostat modes
     comfort_before: np.ndarray  # (B,) schedule state at the previous thermostat update
+    zone_temp: np.ndarray  # (B, Z) mean air temperature of each zone of `temp` (K)
     zone_sensor: np.ndarray  # (B, Z) the VAVs' zone_air_temperature reading (0 K at reset)
     water_setpoint: np.ndarray  # (B,) boiler setpoint in force
     air_setpoint: np.ndarray  # (B,) AHU heating supply-air setpoint in force
@@ -133,7 +134,6 @@ class SimState:
     tank_change: np.ndarray  # (B,) sensor change at the last read (K)
     occupancy: OccupancyState
     shuffle_rngs: list[np.random.Generator]
-    step_count: int = 0
 
     @property
     def batch(self) -> int:
@@ -168,6 +168,7 @@ def reset(
         zone_q=np.zeros((batch, z)),
         mode=np.zeros((batch, z), np.int8),
         comfort_before=np.zeros(batch, bool),
+        zone_temp=zone_means(building, temp),
         zone_sensor=np.zeros((batch, z)),
         water_setpoint=np.full(batch, hv.boiler_reset_setpoint_k),
         air_setpoint=np.full(batch, 285.0),
@@ -238,7 +239,7 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
     t0, t1 = state.t, state.t + dt
 
     # Setup at t_k: thermostats and VAV settings from the pre-solve zone means.
-    zone_pre = zone_means(building, state.temp)
+    zone_pre = state.zone_temp
     comfort0 = comfort_mode(t0, building.schedule)
     heat_sp0, cool_sp0 = temperature_window(comfort0, building.schedule)
     state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
@@ -275,7 +276,6 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
         reheat = valve * hv.vav_max_water_flow * WATER_HEAT_CAPACITY * (water_k[:, None] - t_sa0[:, None])
         return_k = devices.boiler_return_temp_water_side(valve, t_sa0, water_k, reheat, hv)
     state.t = t1
-    state.step_count += 1
 
     # Observation at t_{k+1}: the boiler sensor ramps, occupancy query #1 at t_k.
     begin = state.water_sensor
@@ -284,7 +284,7 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
     occ_obs = query(state.occupancy, t0, building.occupancy, dt) if ph.occupancy_double_query else None
 
     # Reward at t_{k+1}.
-    zone_post = zone_means(building, temp)
+    zone_post = state.zone_temp = zone_means(building, temp)
     comfort1 = comfort_mode(t1, building.schedule)
     heat_sp1, cool_sp1 = temperature_window(comfort1, building.schedule)
     occ = query(state.occupancy, t1, building.occupancy, dt)
