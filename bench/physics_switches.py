@@ -25,7 +25,7 @@ START_UTC = 1688626800.0  # 2023-07-06 00:00 PDT
 
 def day(plan: np.ndarray, physics: Physics, policy: str, steps: int) -> dict[str, float]:
     building = make_building(plan, SinusoidWeather(288.15, 293.15), physics)
-    state = reset(building, START_UTC, 1, 294.0, seeds=[0])
+    state = reset(building, START_UTC, 1, 294.0, seeds=[0], n_steps=steps)
     cost = co2 = heat = temp = 0.0
     for k in range(steps):
         hour = (k * 300 / 3600) % 24

@@ -39,7 +39,7 @@ def measure(plan_name: str, steps: int) -> dict:
     t = time.perf_counter()
     building = make_building(plan, weather)
     build_s = time.perf_counter() - t
-    state = reset(building, 1688626800.0, 1, 294.0, seeds=[0])
+    state = reset(building, 1688626800.0, 1, 294.0, seeds=[0], n_steps=steps + 1)
     step(building, state, 310.0, 285.0)  # warm-up, untimed
     iterations = []
     t = time.perf_counter()

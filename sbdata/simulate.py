@@ -333,7 +333,9 @@ def run_simulation(
         raise ValueError(f"render step {render_step} is outside the run: it must be in [0, {n_steps}]")
     clock = time.perf_counter()
     building, start = build(config)
-    state = reset(building, start, batch=1, initial_temp=config.initial_temp_k, seeds=[config.shuffle_seed])
+    state = reset(
+        building, start, batch=1, initial_temp=config.initial_temp_k, seeds=[config.shuffle_seed], n_steps=n_steps
+    )
     grid = state.temp[0].copy() if render_step == 0 else None
 
     days: list[_DayTotals] = []

@@ -97,8 +97,9 @@ def replay_run(
     physics = (physics or Physics.sbsim()).replace(shuffle_probability=run.shuffle_p)
     building = make_building(plan, weather, physics)
     actions = run.arrays["action_native"]
-    state = reset(building, run.arrays["t_start"][0], 1, run.initial_temp_k, seeds=[seed])
-    outputs = [step(building, state, a[0], a[1]) for a in actions[: steps or len(actions)]]
+    actions = actions[: steps or len(actions)]
+    state = reset(building, run.arrays["t_start"][0], 1, run.initial_temp_k, seeds=[seed], n_steps=len(actions))
+    outputs = [step(building, state, a[0], a[1]) for a in actions]
     return {k: np.stack([o[k][0] for o in outputs]) for k in outputs[0]}
 
 

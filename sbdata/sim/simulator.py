@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sbdata.sim import devices, tariffs
-from sbdata.sim.clock import iso_utc, local_fields
+from sbdata.sim.clock import iso_utc
 from sbdata.sim.config import (
     WATER_HEAT_CAPACITY,
     BuildingConfig,
@@ -23,15 +23,16 @@ from sbdata.sim.config import (
     RewardConfig,
     ScheduleConfig,
 )
-from sbdata.sim.errors import SetpointError, WaterBelowOutsideError
+from sbdata.sim.errors import SetpointError, SimulationError, WaterBelowOutsideError
+from sbdata.sim.exogenous import Exogenous, exogenous
 from sbdata.sim.floorplan import FloorPlan, preprocess_plan
-from sbdata.sim.grid import ThermalGrid, build_thermal_grid, jacobi_solve
-from sbdata.sim.occupancy import OccupancyState, new_occupancy, query
+from sbdata.sim.grid_model import GridModel, build_grid_model
 from sbdata.sim.physics import Physics
 from sbdata.sim.reward import productivity_regret, regret_reward
-from sbdata.sim.schedule import comfort_mode, temperature_window
-from sbdata.sim.shuffle import ShuffleTable, build_shuffle_table, shuffle_room_air
 from sbdata.sim.weather import Weather
+from sbdata.sim.zone_model import ZoneModel, ZoneParams
+
+ThermalModel = GridModel | ZoneModel
 
 # Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
 WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
@@ -43,8 +44,7 @@ class Building:
     """Everything about a simulated building that does not change while it runs."""
 
     floorplan: FloorPlan
-    grid: ThermalGrid
-    shuffle: ShuffleTable | None
+    thermal: ThermalModel
     weather: Weather
     physics: Physics = field(default_factory=Physics)
     config: BuildingConfig = field(default_factory=BuildingConfig)
@@ -52,13 +52,6 @@ class Building:
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
-    # Derived lookups for zone means and heat injection.
-    air_cells: np.ndarray = field(default=None, repr=False)  # flat indices sorted by zone
-    zone_starts: np.ndarray = field(default=None, repr=False)
-    zone_counts: np.ndarray = field(default=None, repr=False)
-    diffuser_cells: np.ndarray = field(default=None, repr=False)
-    diffuser_zone: np.ndarray = field(default=None, repr=False)
-    diffuser_share: np.ndarray = field(default=None, repr=False)
 
     @property
     def n_zones(self) -> int:
@@ -67,6 +60,10 @@ class Building:
     @property
     def dt(self) -> float:
         return self.config.time_step_s
+
+    @property
+    def fidelity(self) -> str:
+        return self.thermal.fidelity
 
 
 def make_building(
@@ -78,8 +75,14 @@ def make_building(
     schedule: ScheduleConfig | None = None,
     occupancy: OccupancyConfig | None = None,
     reward: RewardConfig | None = None,
+    fidelity: str = "grid",
+    zone_params: ZoneParams | None = None,
 ) -> Building:
-    """Preprocess `plan` (sbsim's 0/1/2 codes) and build the thermal grid for `physics`."""
+    """Preprocess `plan` (sbsim's 0/1/2 codes) and build its thermal model.
+
+    fidelity: "grid" (sbsim's control-volume grid) or "zone" (the reduced-order network fitted to
+    the grid; needs `zone_params`, see `sbdata.sim.zone_model`).
+    """
     physics = Physics.named(physics)
     config = config or BuildingConfig()
     fp = preprocess_plan(
@@ -89,18 +92,17 @@ def make_building(
         config.diffuser_buffer,
         physics.diffuser_buffer_columns,
     )
-    grid = build_thermal_grid(fp, config, physics)
-    table = build_shuffle_table(fp, physics.shuffle_distance) if physics.shuffle_probability > 0 else None
-    zone_flat = fp.zone_id.ravel()
-    air = np.flatnonzero(zone_flat >= 0)
-    air = air[np.argsort(zone_flat[air], kind="stable")]
-    counts = np.bincount(zone_flat[air], minlength=fp.n_zones)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    diff = np.flatnonzero(fp.diffuser_weight.ravel() > 0)
+    if fidelity == "grid":
+        thermal: ThermalModel = build_grid_model(fp, config, physics)
+    elif fidelity == "zone":
+        if zone_params is None:
+            raise ValueError("fidelity 'zone' needs zone_params (fitted with sbdata.sim.zone_fit)")
+        thermal = ZoneModel.from_params(zone_params, fp)
+    else:
+        raise ValueError(f"unknown fidelity {fidelity!r}: allowed are 'grid' and 'zone'")
     return Building(
         floorplan=fp,
-        grid=grid,
-        shuffle=table,
+        thermal=thermal,
         weather=weather,
         physics=physics,
         config=config,
@@ -108,12 +110,6 @@ def make_building(
         schedule=schedule or ScheduleConfig(),
         occupancy=occupancy or OccupancyConfig(),
         reward=reward or RewardConfig(),
-        air_cells=air,
-        zone_starts=starts,
-        zone_counts=counts,
-        diffuser_cells=diff,
-        diffuser_zone=zone_flat[diff],
-        diffuser_share=fp.diffuser_weight.ravel()[diff],
     )
 
 
@@ -121,23 +117,28 @@ def make_building(
 class SimState:
     """Batched dynamic state at time t_k (B buildings). Temperatures in K, heat in W."""
 
-    t: np.ndarray  # (B,) UTC epoch seconds
-    temp: np.ndarray  # (B, H, W) float32 grid
+    k: np.ndarray  # (B,) steps taken this episode
+    temp: np.ndarray  # thermal state: (B, H, W) float32 grid, or (B, nodes) for the zone fidelity
     zone_q: np.ndarray  # (B, Z) VAV heat waiting to enter the next solve
     mode: np.ndarray  # (B, Z) thermostat modes
     comfort_before: np.ndarray  # (B,) schedule state at the previous thermostat update
-    zone_temp: np.ndarray  # (B, Z) mean air temperature of each zone of `temp` (K)
+    zone_temp: np.ndarray  # (B, Z) mean air temperature of each zone (K)
     zone_sensor: np.ndarray  # (B, Z) the VAVs' zone_air_temperature reading (0 K at reset)
     water_setpoint: np.ndarray  # (B,) boiler setpoint in force
     air_setpoint: np.ndarray  # (B,) AHU heating supply-air setpoint in force
     water_sensor: np.ndarray  # (B,) boiler supply-water sensor (ramped)
     tank_change: np.ndarray  # (B,) sensor change at the last read (K)
-    occupancy: OccupancyState
+    exo: Exogenous  # the episode's time, weather, tariffs and occupants
     shuffle_rngs: list[np.random.Generator]
 
     @property
     def batch(self) -> int:
-        return self.t.shape[0]
+        return self.k.shape[0]
+
+    @property
+    def t(self) -> np.ndarray:
+        """(B,) current UTC epoch seconds."""
+        return self.exo.t[np.arange(self.batch), self.k]
 
 
 def reset(
@@ -146,61 +147,52 @@ def reset(
     batch: int = 1,
     initial_temp: float | np.ndarray = 294.0,
     seeds: list[int] | None = None,
+    n_steps: int = 288,
+    occupancy_seeds: list[int] | None = None,
 ) -> SimState:
-    """A fresh state at `start_utc` (epoch seconds) with the grid at `initial_temp`.
+    """A fresh state of `batch` episodes of `n_steps` steps at `start_utc` (epoch seconds, scalar or (B,)).
 
-    initial_temp: a uniform K value, an (H, W) field or a (B, H, W) batch of fields.
-    seeds: one per building; each seeds its within-room shuffle. Occupancy always uses sbsim's
-    seed (`OccupancyConfig.seed`), so it is the same in every building, as in sbsim.
+    initial_temp: a uniform K value, a field the thermal model accepts ((H, W) or (B, H, W) for the
+    grid, (nodes,) or (B, nodes) for the zone fidelity). seeds: one per building; each seeds its
+    within-room shuffle. occupancy_seeds: one per building for the occupants' RandomState; by
+    default sbsim's seed (`OccupancyConfig.seed`) in every building, as in sbsim.
     """
-    h, w = building.floorplan.shape
-    temp = np.broadcast_to(np.asarray(initial_temp, np.float32), (batch, h, w)).copy()
-    if not np.all(np.isfinite(temp)):
-        raise ValueError("initial_temp must be finite (K)")
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
     seeds = list(range(batch)) if seeds is None else list(seeds)
     if len(seeds) != batch:
         raise ValueError(f"need one seed per building: got {len(seeds)} seeds for batch {batch}")
+    occupancy_seeds = [building.occupancy.seed] * batch if occupancy_seeds is None else list(occupancy_seeds)
+    temp = building.thermal.initial(initial_temp, batch)
     z = building.n_zones
     hv = building.hvac
-    state = SimState(
-        t=np.broadcast_to(np.asarray(start_utc, np.float64), (batch,)).copy(),
+    start = np.broadcast_to(np.asarray(start_utc, np.float64), (batch,))
+    exo = exogenous(
+        start,
+        n_steps,
+        building.dt,
+        building.weather,
+        building.schedule,
+        building.occupancy,
+        z,
+        building.physics,
+        occupancy_seeds,
+    )
+    return SimState(
+        k=np.zeros(batch, np.int64),
         temp=temp,
         zone_q=np.zeros((batch, z)),
         mode=np.zeros((batch, z), np.int8),
         comfort_before=np.zeros(batch, bool),
-        zone_temp=zone_means(building, temp),
+        zone_temp=building.thermal.zone_means(temp),
         zone_sensor=np.zeros((batch, z)),
         water_setpoint=np.full(batch, hv.boiler_reset_setpoint_k),
         air_setpoint=np.full(batch, 285.0),
         water_sensor=np.full(batch, hv.boiler_reset_setpoint_k),
         tank_change=np.zeros(batch),
-        occupancy=new_occupancy(building.occupancy, z, [building.occupancy.seed] * batch),
+        exo=exo,
         shuffle_rngs=[np.random.default_rng(s) for s in seeds],
     )
-    if building.physics.occupancy_double_query:
-        # The reset observation's occupancy query (t_0 - 5 min): creates occupants, may draw.
-        query(state.occupancy, state.t - building.dt, building.occupancy, building.dt)
-    return state
-
-
-def zone_means(building: Building, temp: np.ndarray) -> np.ndarray:
-    """Mean air temperature of every zone (B, Z), K: float32 means in row-major cell order, as sbsim's."""
-    cells = temp.reshape(temp.shape[0], -1)[:, building.air_cells]
-    ends = building.zone_starts + building.zone_counts
-    spans = list(zip(building.zone_starts, ends, strict=True))
-    return np.array([[row[s:e].mean() for s, e in spans] for row in cells], np.float64)
-
-
-def _recirculation(building: Building, temp: np.ndarray) -> np.ndarray:
-    """Air-handler return temperature (B,) float32: the whole grid's mean (sbsim) or the zones' air."""
-    flat = temp.reshape(temp.shape[0], -1)
-    return flat.mean(axis=1) if building.physics.recirculation_whole_grid else flat[:, building.air_cells].mean(axis=1)
-
-
-def _heat_grid(building: Building, zone_q: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    q = np.zeros((shape[0], shape[1] * shape[2]), np.float32)
-    q[:, building.diffuser_cells] = (zone_q[:, building.diffuser_zone] * building.diffuser_share).astype(np.float32)
-    return q.reshape(shape)
 
 
 def check_setpoints(water_k: np.ndarray, air_k: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
@@ -226,22 +218,36 @@ def check_setpoints(water_k: np.ndarray, air_k: np.ndarray, batch: int) -> tuple
     return out[0], out[1]
 
 
-def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.ndarray]:
+def step(building: Building, state: SimState, water_k, air_k, clip_water: bool = False) -> dict[str, np.ndarray]:
     """Advance `state` by one step in place with native setpoints (K); return the step's outputs.
 
     water_k: boiler supply-water setpoint; air_k: AHU supply-air heating setpoint; each a scalar
     or (B,). Outputs are (B,) or (B, Z) arrays; energies are rates in W over the step, costs in
-    USD and carbon in kg CO2 for the step. Raises `WaterBelowOutsideError` like sbsim's assert.
+    USD and carbon in kg CO2 for the step. A supply water below the outdoor temperature raises
+    `WaterBelowOutsideError` as sbsim's assert does, unless `clip_water`, which raises the
+    setpoint to the warmer of the step's two outdoor temperatures and flags it in `water_clipped`.
     """
-    ph, hv, dt = building.physics, building.hvac, building.dt
+    ph, hv, dt, th = building.physics, building.hvac, building.dt, building.thermal
     batch = state.batch
     water_k, air_k = check_setpoints(water_k, air_k, batch)
-    t0, t1 = state.t, state.t + dt
+    k = state.k
+    exo = state.exo
+    if (k >= exo.n_steps).any():
+        b = int(np.flatnonzero(k >= exo.n_steps)[0])
+        raise SimulationError(f"building {b} has finished its {exo.n_steps}-step episode: reset it before stepping")
+    rows = np.arange(batch)
+    t0, t1 = exo.t[rows, k], exo.t[rows, k + 1]
+    t_inf0, t_inf1 = exo.outside_k[rows, k], exo.outside_k[rows, k + 1]
+    clipped = np.zeros(batch, bool)
+    if clip_water:
+        floor = np.maximum(t_inf0, t_inf1)
+        clipped = water_k < floor
+        water_k = np.where(clipped, floor, water_k)
 
     # Setup at t_k: thermostats and VAV settings from the pre-solve zone means.
     zone_pre = state.zone_temp
-    comfort0 = comfort_mode(t0, building.schedule)
-    heat_sp0, cool_sp0 = temperature_window(comfort0, building.schedule)
+    comfort0 = exo.comfort[rows, k]
+    heat_sp0, cool_sp0 = exo.heat_sp_k[rows, k], exo.cool_sp_k[rows, k]
     state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
     state.comfort_before = comfort0
     state.zone_sensor = zone_pre
@@ -249,23 +255,12 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
     state.water_setpoint, state.air_setpoint = water_k, air_k
 
     # Execute: AHU supply air, solve, shuffle, VAV outputs.
-    t_rec0 = _recirculation(building, state.temp)
-    t_inf0 = building.weather.temperature(t0)
+    t_rec0 = th.recirculation(state.temp, t_inf0)
     t_mix0, t_sa0 = devices.ahu_supply_air(t_rec0, t_inf0, air_k, hv)
     discharge = devices.vav_discharge(damper, valve, t_sa0, water_k, hv, ph.vav_discharge_above_water)
     q_zone = devices.vav_heat(damper, discharge, zone_pre, hv)
     solve_q = state.zone_q if ph.heat_lag_one_step else q_zone
-    temp, iterations, last_delta = jacobi_solve(
-        building.grid,
-        state.temp,
-        _heat_grid(building, solve_q, state.temp.shape),
-        t_inf0,
-        ph.convergence_tolerance_k,
-        ph.iteration_limit,
-    )
-    if building.shuffle is not None:
-        for b in range(batch):
-            shuffle_room_air(temp[b].reshape(-1), building.shuffle, ph.shuffle_probability, state.shuffle_rngs[b])
+    temp, iterations, last_delta = th.advance(state.temp, solve_q, t_inf0, state.shuffle_rngs)
     state.temp = temp
     state.zone_q = q_zone
     flow = devices.ahu_flow(damper, hv)
@@ -275,23 +270,20 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
     else:
         reheat = valve * hv.vav_max_water_flow * WATER_HEAT_CAPACITY * (water_k[:, None] - t_sa0[:, None])
         return_k = devices.boiler_return_temp_water_side(valve, t_sa0, water_k, reheat, hv)
-    state.t = t1
+    state.k = k + 1
 
-    # Observation at t_{k+1}: the boiler sensor ramps, occupancy query #1 at t_k.
+    # Observation at t_{k+1}: the boiler sensor ramps; occupancy was drawn at reset.
     begin = state.water_sensor
     state.water_sensor = devices.ramp_water_sensor(begin, water_k, np.full(batch, dt), hv)
     state.tank_change = state.water_sensor - begin
-    occ_obs = query(state.occupancy, t0, building.occupancy, dt) if ph.occupancy_double_query else None
+    occ_obs = exo.occupancy_obs[rows, k + 1].astype(np.float64)
 
     # Reward at t_{k+1}.
-    zone_post = state.zone_temp = zone_means(building, temp)
-    comfort1 = comfort_mode(t1, building.schedule)
-    heat_sp1, cool_sp1 = temperature_window(comfort1, building.schedule)
-    occ = query(state.occupancy, t1, building.occupancy, dt)
-    if occ_obs is None:
-        occ_obs = occ
-    t_rec1 = _recirculation(building, temp)
-    t_inf1 = building.weather.temperature(t1)
+    zone_post = state.zone_temp = th.zone_means(temp)
+    comfort1 = exo.comfort[rows, k + 1]
+    heat_sp1, cool_sp1 = exo.heat_sp_k[rows, k + 1], exo.cool_sp_k[rows, k + 1]
+    occ = exo.occupancy_reward[rows, k].astype(np.float64)
+    t_rec1 = th.recirculation(temp, t_inf1)
     t_mix1, t_sa1 = devices.ahu_supply_air(t_rec1, t_inf1, air_k, hv)
     blower = devices.blower_power(flow, hv)
     q_ahu = devices.ahu_thermal_power(flow, t_sa1, t_mix1)
@@ -308,10 +300,7 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
     gas = np.maximum(flow_heat + tank_loss + tank_heat, 0.0)
     electricity = blower + np.abs(q_ahu) + pump
 
-    f = local_fields(t1, "UTC" if ph.utc_tariff_clock else building.schedule.time_zone)
-    price_e = tariffs.electricity_usd_per_j(f["hour"], f["work_day"])
-    price_g = tariffs.gas_usd_per_j(f["month"])
-    co2_e = tariffs.electricity_co2_kg_per_j(f["hour"])
+    price_e, price_g, co2_e = exo.price_e[rows, k], exo.price_g[rows, k], exo.co2_e[rows, k]
     co2_g = tariffs.gas_co2_kg_per_j()
     rc = building.reward
     elec_c = np.minimum(electricity, rc.max_electricity_rate_w)
@@ -330,14 +319,15 @@ def step(building: Building, state: SimState, water_k, air_k) -> dict[str, np.nd
         "iterations": iterations,
         "jacobi_final_max_delta": last_delta,
         "outside_temp_solve": t_inf0,
-        "t_rec_solve": t_rec0.astype(np.float64),
+        "t_rec_solve": t_rec0,
         "t_mix_solve": t_mix0,
         "t_supply_air_solve": t_sa0,
         "outside_temp_reward": t_inf1,
-        "t_rec_reward": t_rec1.astype(np.float64),
+        "t_rec_reward": t_rec1,
         "t_mix_reward": t_mix1,
         "t_supply_air_reward": t_sa1,
         "water_setpoint_k": water_k,
+        "water_clipped": clipped,
         "air_setpoint_k": air_k,
         "zone_temp_pre": zone_pre,
         "zone_temp_post": zone_post,

@@ -1,0 +1,102 @@
+"""`fidelity="grid"`: the sbsim-faithful control-volume grid as the simulator's thermal model.
+
+The state of one building is its (H, W) float32 temperature grid. A step injects each zone's VAV
+heat at its diffusers, runs sbsim's Jacobi solve against the outdoor temperature and then the
+within-room shuffle (spec §2.4, §2.6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbdata.sim.config import BuildingConfig
+from sbdata.sim.floorplan import FloorPlan
+from sbdata.sim.grid import ThermalGrid, build_thermal_grid, jacobi_solve
+from sbdata.sim.physics import Physics
+from sbdata.sim.shuffle import ShuffleTable, build_shuffle_table, shuffle_room_air
+
+
+@dataclass(frozen=True)
+class GridModel:
+    """The grid, its shuffle table, and the lookups from cells to zones and diffusers."""
+
+    floorplan: FloorPlan
+    grid: ThermalGrid
+    shuffle: ShuffleTable | None
+    physics: Physics
+    air_cells: np.ndarray  # flat indices of air cells, sorted by zone (row-major within a zone)
+    zone_starts: np.ndarray
+    zone_counts: np.ndarray
+    diffuser_cells: np.ndarray
+    diffuser_zone: np.ndarray
+    diffuser_share: np.ndarray
+
+    fidelity = "grid"
+
+    @property
+    def n_zones(self) -> int:
+        return self.floorplan.n_zones
+
+    def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
+        """(B, H, W) float32 grids from a uniform K value, an (H, W) field or a (B, H, W) batch."""
+        temp = np.broadcast_to(np.asarray(value, np.float32), (batch, *self.floorplan.shape)).copy()
+        if not np.all(np.isfinite(temp)):
+            raise ValueError("initial temperature must be finite (K)")
+        return temp
+
+    def zone_means(self, temp: np.ndarray) -> np.ndarray:
+        """Mean air temperature of every zone (B, Z), K: float32 means in row-major cell order, as sbsim's."""
+        cells = temp.reshape(temp.shape[0], -1)[:, self.air_cells]
+        spans = list(zip(self.zone_starts, self.zone_starts + self.zone_counts, strict=True))
+        return np.array([[row[s:e].mean() for s, e in spans] for row in cells], np.float64)
+
+    def recirculation(self, temp: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
+        """Air-handler return temperature (B,), K: the whole grid's mean (sbsim) or the zones' air mean."""
+        flat = temp.reshape(temp.shape[0], -1)
+        mean = flat.mean(axis=1) if self.physics.recirculation_whole_grid else flat[:, self.air_cells].mean(axis=1)
+        return mean.astype(np.float64)
+
+    def advance(
+        self, temp: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list[np.random.Generator]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One 300 s step with `zone_q` W per zone: (new grids, Jacobi iterations (B,), last max increment (B,))."""
+        q = np.zeros((temp.shape[0], temp.shape[1] * temp.shape[2]), np.float32)
+        q[:, self.diffuser_cells] = (zone_q[:, self.diffuser_zone] * self.diffuser_share).astype(np.float32)
+        ph = self.physics
+        new, iterations, last = jacobi_solve(
+            self.grid, temp, q.reshape(temp.shape), outside_k, ph.convergence_tolerance_k, ph.iteration_limit
+        )
+        if self.shuffle is not None:
+            for b in range(new.shape[0]):
+                shuffle_room_air(new[b].reshape(-1), self.shuffle, ph.shuffle_probability, rngs[b])
+        return new, iterations, last
+
+    def set_zone_means(self, temp: np.ndarray, target_k: np.ndarray) -> None:
+        """Shift each zone's air cells in place so that its mean is `target_k` (B, Z)."""
+        offset = (target_k - self.zone_means(temp)).astype(np.float32)
+        zone_of_cell = self.floorplan.zone_id.ravel()[self.air_cells]
+        flat = temp.reshape(temp.shape[0], -1)
+        flat[:, self.air_cells] += offset[:, zone_of_cell]
+
+
+def build_grid_model(fp: FloorPlan, config: BuildingConfig, physics: Physics) -> GridModel:
+    """The grid fidelity of floor plan `fp`."""
+    zone_flat = fp.zone_id.ravel()
+    air = np.flatnonzero(zone_flat >= 0)
+    air = air[np.argsort(zone_flat[air], kind="stable")]
+    counts = np.bincount(zone_flat[air], minlength=fp.n_zones)
+    diff = np.flatnonzero(fp.diffuser_weight.ravel() > 0)
+    return GridModel(
+        floorplan=fp,
+        grid=build_thermal_grid(fp, config, physics),
+        shuffle=build_shuffle_table(fp, physics.shuffle_distance) if physics.shuffle_probability > 0 else None,
+        physics=physics,
+        air_cells=air,
+        zone_starts=np.concatenate([[0], np.cumsum(counts)[:-1]]),
+        zone_counts=counts,
+        diffuser_cells=diff,
+        diffuser_zone=zone_flat[diff],
+        diffuser_share=fp.diffuser_weight.ravel()[diff],
+    )

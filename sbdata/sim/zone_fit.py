@@ -1,0 +1,178 @@
+"""Fit the zone fidelity to the grid: record grid trajectories as node temperatures, then least squares.
+
+`record` steps a grid-fidelity building under per-building policies and keeps, for every step, the
+node temperatures before and after it (each node the mean of its cells, `zone_model.cell_nodes`),
+the heat each zone's VAV put into the solve, the outdoor temperature and the air handler's return
+temperature. `fit` turns trajectories into `ZoneParams`: for every node one least-squares fit of
+its one-step change on physically signed differences,
+
+    x_p' - x_p = sum_o g_po (x_o - x_p) + sum_j h_pj (y_j - x_p) + u_p (T_inf - x_p) + b_p q_z,
+
+over the other nodes o of its zone and the mean temperatures y_j of the zones next to it. A
+building at one uniform temperature equal to the outside with no heat therefore stays there.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import nnls
+from tqdm import tqdm
+
+from sbdata.sim.simulator import Building, reset, step
+from sbdata.sim.zone_model import LAYER_EDGES_CELLS, ZoneParams, cell_nodes, zone_adjacency
+
+# A policy for recording: (UTC times (B,), step index) -> native (water_k, air_k), each (B,).
+RecordPolicy = Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass
+class Trajectory:
+    """One recorded batch: (N, B, ...) arrays over N steps of B buildings."""
+
+    nodes_pre: np.ndarray  # (N, B, n) K
+    nodes_post: np.ndarray  # (N, B, n) K
+    heat_w: np.ndarray  # (N, B, Z) VAV heat that entered the step's solve
+    outside_k: np.ndarray  # (N, B) T_inf(t_k)
+    rec_k: np.ndarray  # (N, B) the grid's return temperature at t_k, before the solve
+    zone_pre: np.ndarray  # (N, B, Z) the grid's own float32 zone means
+
+    @staticmethod
+    def concat(items: Sequence[Trajectory]) -> Trajectory:
+        return Trajectory(*(np.concatenate([getattr(t, f) for t in items], axis=1) for f in Trajectory.fields()))
+
+    @staticmethod
+    def fields() -> tuple[str, ...]:
+        return ("nodes_pre", "nodes_post", "heat_w", "outside_k", "rec_k", "zone_pre")
+
+
+def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndarray:
+    """(B, n) node temperatures of (B, H, W) grids."""
+    air = cell_node >= 0
+    idx = cell_node[air]
+    counts = np.bincount(idx, minlength=n_nodes)
+    flat = temp.reshape(temp.shape[0], -1)
+    return np.stack([np.bincount(idx, weights=row[air], minlength=n_nodes) / counts for row in flat])
+
+
+def record(
+    building: Building,
+    start_utc: float,
+    initial_temp: float | np.ndarray,
+    policies: Sequence[RecordPolicy],
+    n_steps: int,
+    seeds: Sequence[int] | None = None,
+    layer_edges: tuple[int, int] = LAYER_EDGES_CELLS,
+    progress: bool = False,
+) -> Trajectory:
+    """Run `len(policies)` grid buildings side by side for `n_steps` and record them as nodes."""
+    if building.fidelity != "grid":
+        raise ValueError("record() needs a grid-fidelity building")
+    b = len(policies)
+    cell_node, zl = cell_nodes(building.floorplan, layer_edges)
+    n = len(zl)
+    state = reset(building, start_utc, b, initial_temp, seeds=list(seeds or range(b)), n_steps=n_steps)
+    out = {f: [] for f in Trajectory.fields()}
+    for k in tqdm(range(n_steps), disable=not progress, file=sys.stderr, unit="step", desc="recording"):
+        actions = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
+        water = np.concatenate([np.atleast_1d(a[0]) for a in actions]).astype(np.float64)
+        air = np.concatenate([np.atleast_1d(a[1]) for a in actions]).astype(np.float64)
+        before = node_means(cell_node, n, state.temp)
+        heat = state.zone_q.copy() if building.physics.heat_lag_one_step else None
+        zone_pre = state.zone_temp.copy()
+        o = step(building, state, water, air)
+        out["nodes_pre"].append(before)
+        out["nodes_post"].append(node_means(cell_node, n, state.temp))
+        out["heat_w"].append(heat if heat is not None else o["q_zone_w"])
+        out["outside_k"].append(o["outside_temp_solve"])
+        out["rec_k"].append(o["t_rec_solve"])
+        out["zone_pre"].append(zone_pre)
+    return Trajectory(**{f: np.stack(v) for f, v in out.items()})
+
+
+def fit(
+    building: Building,
+    data: Trajectory,
+    layer_edges: tuple[int, int] = LAYER_EDGES_CELLS,
+    ridge: float = 1e-6,
+    meta: dict | None = None,
+) -> ZoneParams:
+    """Least-squares `ZoneParams` of `building`'s plan from recorded grid trajectories."""
+    fp = building.floorplan
+    cell_node, zl = cell_nodes(fp, layer_edges)
+    n, z = len(zl), fp.n_zones
+    counts = np.bincount(cell_node[cell_node >= 0], minlength=n).astype(np.float64)
+    zone_cells = np.bincount(zl[:, 0], weights=counts, minlength=z)
+    weight = counts / zone_cells[zl[:, 0]]
+    adj = zone_adjacency(fp)
+
+    x0 = data.nodes_pre.reshape(-1, n)
+    x1 = data.nodes_post.reshape(-1, n)
+    q = data.heat_w.reshape(-1, z)
+    t_out = data.outside_k.reshape(-1)
+    mean = np.zeros((n, z))
+    mean[np.arange(n), zl[:, 0]] = weight
+    y = x0 @ mean
+
+    rows, cols, vals = [], [], []
+    bq_rows, bq_cols, bq_vals = [], [], []
+    e = np.zeros(n)
+    nodes_of_zone = [np.flatnonzero(zl[:, 0] == i) for i in range(z)]
+    for p in range(n):
+        zone = zl[p, 0]
+        others = [o for o in nodes_of_zone[zone] if o != p]
+        neighbours = adj[zone].indices.tolist()
+        xp = x0[:, p]
+        columns = [x0[:, o] - xp for o in others] + [y[:, j] - xp for j in neighbours]
+        columns += [t_out - xp, q[:, zone]]
+        design = np.stack(columns, axis=1)
+        scale = np.sqrt((design**2).mean(axis=0))
+        scale[scale == 0] = 1.0
+        d = design / scale
+        target = x1[:, p] - xp
+        # Every coupling and the heat gain are >= 0 (heat flows down gradients): non-negative least squares,
+        # which also keeps A non-negative with row sums <= 1, so the network is stable.
+        k = d.shape[1]
+        lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
+        coef = nnls(lhs, np.concatenate([target, np.zeros(k)]), maxiter=50 * k)[0] / scale
+        # A: x_p' = x_p (1 - sum of difference weights) + sum coef * x_other (+ zone means via `mean`).
+        diag = 1.0 - coef[: len(others) + len(neighbours) + 1].sum()
+        row = {p: diag}
+        for o, g in zip(others, coef[: len(others)], strict=True):
+            row[o] = row.get(o, 0.0) + g
+        for j, h in zip(neighbours, coef[len(others) : len(others) + len(neighbours)], strict=True):
+            for o in nodes_of_zone[j]:
+                row[o] = row.get(o, 0.0) + h * weight[o]
+        for o, v in row.items():
+            rows.append(p)
+            cols.append(o)
+            vals.append(v)
+        e[p] = coef[-2]
+        bq_rows.append(p)
+        bq_cols.append(zone)
+        bq_vals.append(coef[-1])
+
+    # Return-air readout: rec = alpha * air mean + beta * outer-layer mean + r_out * T_inf + r_0.
+    air_share = counts / counts.sum()
+    outer = zl[:, 1] == 0
+    outer_share = np.where(outer, counts, 0.0) / max(counts[outer].sum(), 1.0)
+    design = np.stack([x0 @ air_share, x0 @ outer_share, t_out, np.ones_like(t_out)], axis=1)
+    r, *_ = np.linalg.lstsq(design, data.rec_k.reshape(-1), rcond=None)
+    return ZoneParams(
+        node_zone=zl[:, 0],
+        node_layer=zl[:, 1],
+        node_weight=weight,
+        a=sp.csr_matrix((vals, (rows, cols)), shape=(n, n)),
+        bq=sp.csr_matrix((bq_vals, (bq_rows, bq_cols)), shape=(n, z)),
+        e=e,
+        c=np.zeros(n),
+        rec_weight=r[0] * air_share + r[1] * outer_share,
+        rec_out=float(r[2]),
+        rec_const=float(r[3]),
+        layer_edges=layer_edges,
+        meta=dict(meta or {}),
+    )
