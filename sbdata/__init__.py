@@ -1,3 +1,17 @@
-"""sbdata: a fast, batched re-implementation of Google sbsim's SB1 building for HVAC RL."""
+"""sbdata: a fast, batched re-implementation of Google sbsim's SB1 building for HVAC RL.
+
+Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summer` scenario) and
+`sbdata/SB1Winter-v0` (`sb1-winter`); both take the keywords of `sbdata.env.EnvConfig`.
+"""
+
+import gymnasium as _gym
 
 __version__ = "0.1.0"
+
+for _id, _scenario in (("sbdata/SB1-v0", "sb1-summer"), ("sbdata/SB1Winter-v0", "sb1-winter")):
+    _gym.register(
+        id=_id,
+        entry_point="sbdata.env:SB1Env",
+        vector_entry_point="sbdata.env:SB1VectorEnv",
+        kwargs={"scenario": _scenario},
+    )

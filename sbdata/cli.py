@@ -179,6 +179,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="grid after K steps to render (0 = initial; default: the last step)",
     )
     output.add_argument("--quiet", action="store_true", help="no progress bar (it is also off when stderr is no TTY)")
+    fl = commands.add_parser(
+        "floor",
+        help="measure a scenario's energy floor (min-action day) beside the schedule baseline",
+        description=(
+            "Run the scenario's evaluation day under the schedule baselines and under min-action in the "
+            "normal (310-355 K) and expanded (300 K, 290 K) water ranges, and print each day's cost split "
+            "into fans, AHU thermal, pump and gas, with CO2 and comfort violations: the paper's Table 1 "
+            "deterministic rows. Costs are true costs (USD/day)."
+        ),
+        formatter_class=_HelpFormatter,
+    )
+    add_env_arguments(fl)
+    fl.add_argument("--json", action="store_true", help="print the result as JSON")
+    fz = commands.add_parser(
+        "fit-zone",
+        help="fit the zone fidelity of a scenario's plan to grid-fidelity runs (takes about half an hour)",
+        description=(
+            "Record one grid-fidelity day per scenario from its reset field and one from a uniform 294 K "
+            "start under four policies, fit the zone network to them, rerun each day at zone fidelity and "
+            "report zone-temperature RMSE and daily cost and CO2 against the grid."
+        ),
+        formatter_class=_HelpFormatter,
+    )
+    fz.add_argument(
+        "scenarios", nargs="+", metavar="SCENARIO", help="scenarios sharing one plan (e.g. sb1-summer sb1-winter)"
+    )
+    fz.add_argument("--out", metavar="DIR", help="where to write the network (default: the cache's zone/ folder)")
+    fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
+    fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     return parser
 
 
@@ -297,6 +326,58 @@ def simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_env_arguments(parser: argparse.ArgumentParser) -> None:
+    """The environment options shared by commands that run episodes."""
+    parser.add_argument("--scenario", default="sb1-summer", help="scenario name (sb1-summer, sb1-winter)")
+    parser.add_argument("--fidelity", choices=("zone", "grid"), default="zone", help="thermal model")
+    parser.add_argument("--physics", choices=("sbsim", "corrected"), help="physics preset (default: the scenario's)")
+    parser.add_argument(
+        "--uncalibrated",
+        action="store_true",
+        help="the generator's default plan and a uniform 294 K start instead of the calibrated reset field",
+    )
+
+
+def env_config(args: argparse.Namespace):
+    from sbdata.env import make_config
+
+    return make_config(
+        scenario=args.scenario,
+        fidelity=args.fidelity,
+        physics=args.physics,
+        calibrated=False if args.uncalibrated else None,
+    )
+
+
+def floor(args: argparse.Namespace) -> int:
+    from sbdata.floor import format_floor, measure_floor
+
+    result = measure_floor(env_config(args))
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(
+        f"Energy floor of {result['scenario']} ({result['fidelity']} fidelity, physics {result['physics']}, "
+        f"{'calibrated' if result['calibrated'] else 'uncalibrated'}), evaluation seed {result['evaluation_seed']}:"
+    )
+    print()
+    print(format_floor(result))
+    print()
+    print(f"floor: ${result['floor_usd_per_day']:.2f}/day. {result['note']}.")
+    return 0
+
+
+def fit_zone(args: argparse.Namespace) -> int:
+    from sbdata.fit_zone import run_fit
+    from sbdata.scenarios import cache_dir, get_scenario
+
+    scenarios = [get_scenario(name, calibrated=False if args.uncalibrated else True) for name in args.scenarios]
+    out = Path(args.out) if args.out else cache_dir() / "zone"
+    report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `sbdata` console script; returns (and exits with) the status."""
     parser = build_parser()
@@ -304,6 +385,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             status = simulate(args)
+        elif args.command == "floor":
+            status = floor(args)
+        elif args.command == "fit-zone":
+            status = fit_zone(args)
         else:  # argparse only accepts known commands
             parser.error(f"unknown command {args.command!r}")
     except BrokenPipeError:  # stdout closed early (e.g. piped into `head`): stop quietly

@@ -36,3 +36,35 @@ def small_plan() -> np.ndarray:
     plan[2:12, 2:12] = 0
     plan[2:12, 13:24] = 0
     return plan
+
+
+TINY = {"plan_scale": 0.15, "calibrated": False}
+"""Env keywords of a tiny uncalibrated SB1 (126 zones, about 1/44 of the floor area) for fast tests."""
+
+
+@pytest.fixture(scope="session")
+def tiny_env(tmp_path_factory) -> dict:
+    """Env keywords of the tiny SB1, with a zone network fitted for it in a private cache.
+
+    The fit records 48 grid steps of the four fitting policies (a few seconds), so the zone fidelity
+    of the tiny plan exists without shipping one.
+    """
+    import os
+
+    from sbdata.fit_zone import fit_policies
+    from sbdata.scenarios import build, get_scenario
+    from sbdata.sim.zone_fit import fit, record
+
+    cache = tmp_path_factory.mktemp("sbdata-cache")
+    old = os.environ.get("SBDATA_CACHE")
+    os.environ["SBDATA_CACHE"] = str(cache)
+    sc = get_scenario("sb1-summer", **TINY)
+    grid = build(sc, fidelity="grid")
+    data = record(grid, sc.start_utc + 5 * 3600, 294.0, fit_policies(), 48)
+    (cache / "zone").mkdir()
+    fit(grid, data).save(cache / "zone" / f"{sc.plan_key()}.npz")
+    yield dict(TINY)
+    if old is None:
+        os.environ.pop("SBDATA_CACHE", None)
+    else:
+        os.environ["SBDATA_CACHE"] = old

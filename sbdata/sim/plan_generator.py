@@ -77,6 +77,8 @@ class SB1Layout:
     """Offices in the north perimeter, north core, south core and south perimeter bands."""
     width_jitter: float = 0.4
     """Office widths are proportional to weights drawn uniformly from ``1 -/+ width_jitter``."""
+    end_office_width_m: float | None = None
+    """Width of the first and last office of every band; ``None`` draws them like the others."""
 
 
 def _split(total: int, weights: np.ndarray) -> np.ndarray:
@@ -106,15 +108,30 @@ def _too_small(what: str, cells: int, scale: float, cell_size_m: float) -> Value
 
 
 def _office_widths(
-    rng: np.random.Generator, length: int, count: int, jitter: float, scale: float, cell_size_m: float
+    rng: np.random.Generator,
+    length: int,
+    count: int,
+    jitter: float,
+    scale: float,
+    cell_size_m: float,
+    end_cells: int | None = None,
 ) -> np.ndarray:
-    """Widths of ``count`` offices filling ``length`` cells, with ``count - 1`` walls between them."""
+    """Widths of ``count`` offices filling ``length`` cells, with ``count - 1`` walls between them.
+
+    ``end_cells`` fixes the first and last width; the others share the rest.
+    """
     air = length - (count - 1)
     spare = air - count * MIN_ROOM_CELLS
     if spare < 0:
         raise _too_small("the offices", air // count, scale, cell_size_m)
     weights = rng.uniform(1.0 - jitter, 1.0 + jitter, size=count)
-    return MIN_ROOM_CELLS + _split(spare, weights)
+    if end_cells is None:
+        return MIN_ROOM_CELLS + _split(spare, weights)
+    middle = air - 2 * end_cells
+    if end_cells < MIN_ROOM_CELLS or middle < (count - 2) * MIN_ROOM_CELLS:
+        raise ValueError(f"end offices of {end_cells} cells do not leave room for {count - 2} offices in {air} cells")
+    inner = MIN_ROOM_CELLS + _split(middle - (count - 2) * MIN_ROOM_CELLS, weights[1:-1])
+    return np.concatenate([[end_cells], inner, [end_cells]])
 
 
 def _draw_band(floor: np.ndarray, top: int, depth: int, left: int, widths: np.ndarray) -> None:
@@ -187,19 +204,23 @@ def _draw_floor(
         (tops[3], depths[3], core_left + 1, core_length, layout.offices_per_band[2]),
         (tops[5], depths[5], 1, inner, layout.offices_per_band[3]),
     ]
+    end = None if layout.end_office_width_m is None else round(layout.end_office_width_m * scale / cell_size_m)
     for top, depth, left, length, count in bands:
-        widths = _office_widths(rng, length, count, layout.width_jitter, scale, cell_size_m)
+        widths = _office_widths(rng, length, count, layout.width_jitter, scale, cell_size_m, end)
         _draw_band(floor, int(top), int(depth), left, widths)
     return floor
 
 
-def generate_sb1_plan(seed: int = 0, scale: float = 1.0, cell_size_m: float = 0.1) -> np.ndarray:
+def generate_sb1_plan(
+    seed: int = 0, scale: float = 1.0, cell_size_m: float = 0.1, layout: SB1Layout | None = None
+) -> np.ndarray:
     """Generate an SB1-like two-floor office plan.
 
     Args:
         seed: Non-negative integer seed for the office widths; the same seed gives the same array.
         scale: Linear scale factor on all building lengths (``1.0`` is full size).
         cell_size_m: Edge of one square cell in metres.
+        layout: Nominal layout (metres at ``scale=1``); ``SB1Layout()`` by default.
 
     Returns:
         A 2-D ``int8`` array with 0 = air, 1 = wall, 2 = exterior, holding the two
@@ -213,7 +234,7 @@ def generate_sb1_plan(seed: int = 0, scale: float = 1.0, cell_size_m: float = 0.
     scale = _check_positive_finite("scale", scale)
     cell_size_m = _check_positive_finite("cell_size_m", cell_size_m)
 
-    layout = SB1Layout()
+    layout = layout or SB1Layout()
     cells_per_m = scale / cell_size_m
     rows = round(layout.floor_depth_m * cells_per_m)
     cols = round(layout.floor_width_m * cells_per_m)

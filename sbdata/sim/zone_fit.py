@@ -24,7 +24,7 @@ from scipy.optimize import nnls
 from tqdm import tqdm
 
 from sbdata.sim.simulator import Building, reset, step
-from sbdata.sim.zone_model import LAYER_EDGES_CELLS, ZoneParams, cell_nodes, zone_adjacency
+from sbdata.sim.zone_model import LAYER_EDGES_CELLS, SHELL_LAYER, ZoneParams, cell_nodes, node_means, zone_adjacency
 
 # A policy for recording: (UTC times (B,), step index) -> native (water_k, air_k), each (B,).
 RecordPolicy = Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]]
@@ -39,7 +39,9 @@ class Trajectory:
     heat_w: np.ndarray  # (N, B, Z) VAV heat that entered the step's solve
     outside_k: np.ndarray  # (N, B) T_inf(t_k)
     rec_k: np.ndarray  # (N, B) the grid's return temperature at t_k, before the solve
-    zone_pre: np.ndarray  # (N, B, Z) the grid's own float32 zone means
+    zone_post: np.ndarray  # (N, B, Z) the grid's own zone means after each step
+    cost_usd: np.ndarray  # (N, B) electricity + gas cost of each step
+    co2_kg: np.ndarray  # (N, B)
 
     @staticmethod
     def concat(items: Sequence[Trajectory]) -> Trajectory:
@@ -47,16 +49,7 @@ class Trajectory:
 
     @staticmethod
     def fields() -> tuple[str, ...]:
-        return ("nodes_pre", "nodes_post", "heat_w", "outside_k", "rec_k", "zone_pre")
-
-
-def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndarray:
-    """(B, n) node temperatures of (B, H, W) grids."""
-    air = cell_node >= 0
-    idx = cell_node[air]
-    counts = np.bincount(idx, minlength=n_nodes)
-    flat = temp.reshape(temp.shape[0], -1)
-    return np.stack([np.bincount(idx, weights=row[air], minlength=n_nodes) / counts for row in flat])
+        return ("nodes_pre", "nodes_post", "heat_w", "outside_k", "rec_k", "zone_post", "cost_usd", "co2_kg")
 
 
 def record(
@@ -83,14 +76,15 @@ def record(
         air = np.concatenate([np.atleast_1d(a[1]) for a in actions]).astype(np.float64)
         before = node_means(cell_node, n, state.temp)
         heat = state.zone_q.copy() if building.physics.heat_lag_one_step else None
-        zone_pre = state.zone_temp.copy()
         o = step(building, state, water, air)
         out["nodes_pre"].append(before)
         out["nodes_post"].append(node_means(cell_node, n, state.temp))
         out["heat_w"].append(heat if heat is not None else o["q_zone_w"])
         out["outside_k"].append(o["outside_temp_solve"])
         out["rec_k"].append(o["t_rec_solve"])
-        out["zone_pre"].append(zone_pre)
+        out["zone_post"].append(o["zone_temp_post"])
+        out["cost_usd"].append(o["electricity_cost_usd"] + o["gas_cost_usd"])
+        out["co2_kg"].append(o["co2_kg"])
     return Trajectory(**{f: np.stack(v) for f, v in out.items()})
 
 
@@ -99,41 +93,59 @@ def fit(
     data: Trajectory,
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS,
     ridge: float = 1e-6,
+    horizon: int = 12,
     meta: dict | None = None,
 ) -> ZoneParams:
-    """Least-squares `ZoneParams` of `building`'s plan from recorded grid trajectories."""
+    """Least-squares `ZoneParams` of `building`'s plan from recorded grid trajectories.
+
+    horizon: steps per fitted window. Each sample is a node's change over `horizon` steps against the
+    sum of its per-step regressors over the window; the shuffle makes node means noisy step to step,
+    and windows keep that noise from biasing the couplings low.
+    """
     fp = building.floorplan
     cell_node, zl = cell_nodes(fp, layer_edges)
     n, z = len(zl), fp.n_zones
     counts = np.bincount(cell_node[cell_node >= 0], minlength=n).astype(np.float64)
-    zone_cells = np.bincount(zl[:, 0], weights=counts, minlength=z)
-    weight = counts / zone_cells[zl[:, 0]]
+    is_air = zl[:, 1] <= 2
+    air_counts = np.where(is_air, counts, 0.0)
+    zone_cells = np.bincount(zl[:, 0], weights=air_counts, minlength=z)
+    weight = air_counts / zone_cells[zl[:, 0]]
     adj = zone_adjacency(fp)
 
-    x0 = data.nodes_pre.reshape(-1, n)
-    x1 = data.nodes_post.reshape(-1, n)
-    q = data.heat_w.reshape(-1, z)
-    t_out = data.outside_k.reshape(-1)
+    if not 1 <= horizon <= data.nodes_pre.shape[0]:
+        raise ValueError(f"horizon must be in [1, {data.nodes_pre.shape[0]}] steps, got {horizon}")
+    x0 = data.nodes_pre
+    q = data.heat_w
+    t_out = data.outside_k
     mean = np.zeros((n, z))
     mean[np.arange(n), zl[:, 0]] = weight
     y = x0 @ mean
+    change = data.nodes_post[horizon - 1 :] - x0[: len(x0) - horizon + 1]
 
     rows, cols, vals = [], [], []
     bq_rows, bq_cols, bq_vals = [], [], []
     e = np.zeros(n)
     nodes_of_zone = [np.flatnonzero(zl[:, 0] == i) for i in range(z)]
+    outermost = np.array(
+        [zl[nodes, 1].max() if zl[nodes, 1].max() >= 3 else zl[nodes, 1].min() for nodes in nodes_of_zone]
+    )
     for p in range(n):
         zone = zl[p, 0]
         others = [o for o in nodes_of_zone[zone] if o != p]
         neighbours = adj[zone].indices.tolist()
-        xp = x0[:, p]
-        columns = [x0[:, o] - xp for o in others] + [y[:, j] - xp for j in neighbours]
-        columns += [t_out - xp, q[:, zone]]
-        design = np.stack(columns, axis=1)
+        xp = x0[..., p]
+        columns = [x0[..., o] - xp for o in others] + [y[..., j] - xp for j in neighbours]
+        # Only the outermost node of a zone touches the outside; only air nodes take VAV heat.
+        touches_outside = zl[p, 1] == SHELL_LAYER or (zl[p, 1] == outermost[zone])
+        columns += [
+            t_out - xp if touches_outside else np.zeros_like(xp),
+            q[..., zone] if is_air[p] else np.zeros_like(xp),
+        ]
+        design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
         scale = np.sqrt((design**2).mean(axis=0))
         scale[scale == 0] = 1.0
         d = design / scale
-        target = x1[:, p] - xp
+        target = change[:, :, p].reshape(-1)
         # Every coupling and the heat gain are >= 0 (heat flows down gradients): non-negative least squares,
         # which also keeps A non-negative with row sums <= 1, so the network is stable.
         k = d.shape[1]
@@ -156,11 +168,11 @@ def fit(
         bq_cols.append(zone)
         bq_vals.append(coef[-1])
 
-    # Return-air readout: rec = alpha * air mean + beta * outer-layer mean + r_out * T_inf + r_0.
-    air_share = counts / counts.sum()
-    outer = zl[:, 1] == 0
-    outer_share = np.where(outer, counts, 0.0) / max(counts[outer].sum(), 1.0)
-    design = np.stack([x0 @ air_share, x0 @ outer_share, t_out, np.ones_like(t_out)], axis=1)
+    # Return-air readout: rec = alpha * air mean + beta * exterior-wall mean + r_out * T_inf + r_0.
+    air_share = air_counts / air_counts.sum()
+    wall = ~is_air
+    outer_share = np.where(wall, counts, 0.0) / max(counts[wall].sum(), 1.0)
+    design = np.stack([x0 @ air_share, x0 @ outer_share, t_out, np.ones_like(t_out)], axis=-1).reshape(-1, 4)
     r, *_ = np.linalg.lstsq(design, data.rec_k.reshape(-1), rcond=None)
     return ZoneParams(
         node_zone=zl[:, 0],
@@ -176,3 +188,9 @@ def fit(
         layer_edges=layer_edges,
         meta=dict(meta or {}),
     )
+
+
+def _window_sum(a: np.ndarray, h: int) -> np.ndarray:
+    """Sums of `h` consecutive entries along axis 0: (N, ...) -> (N - h + 1, ...)."""
+    c = np.concatenate([np.zeros_like(a[:1]), np.cumsum(a, axis=0)])
+    return c[h:] - c[:-h]

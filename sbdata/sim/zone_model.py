@@ -25,6 +25,9 @@ from scipy import ndimage
 from sbdata.sim.floorplan import FloorPlan
 
 LAYER_EDGES_CELLS = (5, 20)
+WALL_LAYER = 3  # exterior wall behind the shell
+SHELL_LAYER = 4  # exterior-wall cells touching outside space
+N_LAYERS = 5
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,7 @@ class ZoneParams:
 
     node_zone: np.ndarray  # (n,) zone of each node
     node_layer: np.ndarray  # (n,) 0 = nearest the exterior wall, 1 = next layer, 2 = core
-    node_weight: np.ndarray  # (n,) share of its zone's air cells
+    node_weight: np.ndarray  # (n,) share of its zone's air cells (0 for wall nodes)
     a: sp.csr_matrix  # (n, n)
     bq: sp.csr_matrix  # (n, Z) K per W
     e: np.ndarray  # (n,)
@@ -54,8 +57,13 @@ class ZoneParams:
             node_zone=self.node_zone,
             node_layer=self.node_layer,
             node_weight=self.node_weight,
-            a=self.a.toarray(),
-            bq=self.bq.toarray(),
+            a_data=self.a.data,
+            a_indices=self.a.indices,
+            a_indptr=self.a.indptr,
+            bq_data=self.bq.data,
+            bq_indices=self.bq.indices,
+            bq_indptr=self.bq.indptr,
+            n_zones=np.array(self.bq.shape[1]),
             e=self.e,
             c=self.c,
             rec_weight=self.rec_weight,
@@ -69,12 +77,13 @@ class ZoneParams:
         import ast
 
         with np.load(path, allow_pickle=False) as d:
+            n = len(d["node_zone"])
             return cls(
                 node_zone=d["node_zone"],
                 node_layer=d["node_layer"],
                 node_weight=d["node_weight"],
-                a=sp.csr_matrix(d["a"]),
-                bq=sp.csr_matrix(d["bq"]),
+                a=sp.csr_matrix((d["a_data"], d["a_indices"], d["a_indptr"]), shape=(n, n)),
+                bq=sp.csr_matrix((d["bq_data"], d["bq_indices"], d["bq_indptr"]), shape=(n, int(d["n_zones"]))),
                 e=d["e"],
                 c=d["c"],
                 rec_weight=d["rec_weight"],
@@ -86,20 +95,28 @@ class ZoneParams:
 
 
 def cell_nodes(fp: FloorPlan, layer_edges: tuple[int, int] = LAYER_EDGES_CELLS) -> tuple[np.ndarray, np.ndarray]:
-    """Node index of every air cell (flat (H*W,), -1 elsewhere) and each node's (zone, layer), (n, 2).
+    """Node index of every cell (flat (H*W,), -1 for cells in no node) and each node's (zone, layer), (n, 2).
 
-    Nodes are numbered zone by zone, layers 0, 1, 2 in order, skipping empty ones.
+    Layers 0, 1, 2 are a zone's air by distance from the exterior wall; layers 3 and 4 are the exterior
+    wall next to it (`WALL_LAYER` inside, `SHELL_LAYER` touching outside space), where its heat leaks. Nodes
+    are numbered zone by zone, layers in order, skipping empty ones.
     """
     distance = ndimage.distance_transform_cdt(~fp.exterior_wall, metric="chessboard")
     layer = np.where(distance <= layer_edges[0], 0, np.where(distance <= layer_edges[1], 1, 2))
     zone = fp.zone_id
-    air = zone >= 0
-    key = np.where(air, zone * 3 + layer, -1).ravel()
+    key = np.where(zone >= 0, zone * N_LAYERS + layer, -1)
+    # Exterior-wall cells within 4 cells of a zone's air join that zone's wall nodes: the shell (next to
+    # outside space) and the wall behind it.
+    near = ndimage.grey_dilation(np.where(zone >= 0, zone, -1), size=(9, 9))
+    wall = fp.exterior_wall & ~fp.exterior & (near >= 0)
+    shell = ndimage.binary_dilation(fp.plan == 2, ndimage.generate_binary_structure(2, 1))
+    wall_layer = np.where(shell, SHELL_LAYER, WALL_LAYER)
+    key = np.where(wall, near * N_LAYERS + wall_layer, key).ravel()
     present = np.unique(key[key >= 0])
-    lookup = np.full(fp.n_zones * 3, -1)
+    lookup = np.full(fp.n_zones * N_LAYERS, -1)
     lookup[present] = np.arange(len(present))
     nodes = np.where(key >= 0, lookup[np.maximum(key, 0)], -1)
-    return nodes, np.stack([present // 3, present % 3], axis=1)
+    return nodes, np.stack([present // N_LAYERS, present % N_LAYERS], axis=1)
 
 
 def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
@@ -124,6 +141,15 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
     return (m + m.T).astype(bool).tocsr()
 
 
+def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndarray:
+    """(B, n) node temperatures (K) of grids (B, H, W) or (B, H*W): each node's cell mean."""
+    inside = cell_node >= 0
+    idx = cell_node[inside]
+    counts = np.bincount(idx, minlength=n_nodes)
+    flat = temp.reshape(temp.shape[0], -1)
+    return np.stack([np.bincount(idx, weights=row[inside], minlength=n_nodes) / counts for row in flat])
+
+
 @dataclass(frozen=True)
 class ZoneModel:
     """The zone fidelity of one floor plan: `ZoneParams` plus the cell-to-node map for grid fields."""
@@ -132,9 +158,7 @@ class ZoneModel:
     cell_node: np.ndarray  # (H*W,) node of each air cell, -1 elsewhere
     shape: tuple[int, int]
     n_zones: int
-    a_t: np.ndarray  # dense A^T for small batches
-    bq_t: np.ndarray  # dense Bq^T
-    zone_mean: np.ndarray  # (n, Z): x @ zone_mean = zone means
+    zone_mean: sp.csr_matrix  # (Z, n): zone means = zone_mean @ x
 
     fidelity = "zone"
 
@@ -149,25 +173,15 @@ class ZoneModel:
                 f"gives {len(zl)} ({fp.n_zones} zones); fit them for this plan with sbdata.sim.zone_fit"
             )
         z = fp.n_zones
-        mean = np.zeros((params.n_nodes, z))
-        mean[np.arange(params.n_nodes), params.node_zone] = params.node_weight
-        return cls(
-            params=params,
-            cell_node=nodes,
-            shape=fp.shape,
-            n_zones=z,
-            a_t=params.a.toarray().T.copy(),
-            bq_t=params.bq.toarray().T.copy(),
-            zone_mean=mean,
-        )
+        air = params.node_weight > 0
+        nodes_ = np.flatnonzero(air)
+        mean = sp.csr_matrix((params.node_weight[air], (params.node_zone[air], nodes_)), shape=(z, params.n_nodes))
+        return cls(params=params, cell_node=nodes, shape=fp.shape, n_zones=z, zone_mean=mean)
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
         """Node temperatures (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean."""
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
-        air = self.cell_node >= 0
-        n = self.params.n_nodes
-        counts = np.bincount(self.cell_node[air], minlength=n)
-        return np.stack([np.bincount(self.cell_node[air], weights=row[air], minlength=n) / counts for row in f])
+        return node_means(self.cell_node, self.params.n_nodes, f)
 
     def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
         """(B, n) node temperatures from a uniform K value, (n,) / (B, n) nodes, or (H, W) / (B, H, W) fields."""
@@ -185,24 +199,23 @@ class ZoneModel:
             raise ValueError("initial temperature must be finite (K)")
         return x
 
+    # Sparse products sum each row's terms in one fixed order whatever the batch size, so a building
+    # steps identically alone or in a batch (dense BLAS products do not promise that).
+
     def zone_means(self, x: np.ndarray) -> np.ndarray:
         """Mean air temperature of every zone (B, Z), K."""
-        return x @ self.zone_mean
+        return np.ascontiguousarray((self.zone_mean @ x.T).T)
 
     def recirculation(self, x: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
         """Air-handler return temperature (B,), K."""
         p = self.params
-        return x @ p.rec_weight + p.rec_out * outside_k + p.rec_const
+        return (x * p.rec_weight).sum(axis=1) + p.rec_out * outside_k + p.rec_const
 
     def advance(
         self, x: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One step: (new nodes, zeros for Jacobi iterations, zeros for the last increment)."""
         p = self.params
-        if x.shape[0] >= 64:
-            new = (p.a @ x.T).T + (p.bq @ zone_q.T).T
-        else:
-            new = x @ self.a_t + zone_q @ self.bq_t
-        new += outside_k[:, None] * p.e + p.c
+        new = (p.a @ x.T + p.bq @ zone_q.T).T + outside_k[:, None] * p.e + p.c
         zeros = np.zeros(x.shape[0])
         return new, zeros, zeros

@@ -1,0 +1,388 @@
+"""Gymnasium environments: `SB1Env` (one building) and `SB1VectorEnv` (B buildings in one numpy step).
+
+Both are thin shells over `EnvCore`, which keeps a batch of simulator states and turns actions in
+[-1, 1] into native setpoints, steps, and builds observations and infos. `SB1VectorEnv` follows
+gymnasium 1.0's vector semantics: next-step autoreset (the step after an episode ends returns the
+reset observation, reward 0, and no termination), batched spaces, infos as dicts of arrays.
+Sub-env i of a vector env reset with `seed=s` behaves exactly like `SB1Env` reset with `seed=s+i`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from zoneinfo import ZoneInfo
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from sbdata.observations import OBSERVATION_SETS, Readings, observation_bounds, observe
+from sbdata.scenarios import Scenario, ScenarioError, build, get_scenario, reset_field
+from sbdata.sim.errors import SimulationError
+from sbdata.sim.physics import Physics
+from sbdata.sim.simulator import AIR_SETPOINT_LIMITS_K, WATER_SETPOINT_LIMITS_K, SimState, reset, step
+
+ACTION_TOLERANCE = 1e-5  # sbsim's normalizer rejects |a| > 1 + 1e-5
+ENV_DISCOUNT = 0.9  # sbsim's per-step environment discount
+
+INFO_KEYS = {
+    "electricity_cost_usd": "true electricity cost of the step, USD",
+    "gas_cost_usd": "natural-gas cost of the step, USD",
+    "co2_kg": "carbon of the step (electricity + gas), kg CO2",
+    "electricity_cost_capped_usd": "electricity cost with sbsim's 160 kW reward cap (what C2 sees), USD",
+    "blower_power_w": "AHU fans, W",
+    "ahu_thermal_power_w": "|AHU heating or cooling of the supply air|, W (counted as electricity, as sbsim does)",
+    "pump_power_w": "boiler pump, W",
+    "boiler_gas_w": "boiler natural gas, W",
+    "electricity_rate_w": "fans + |AHU thermal| + pump, W",
+    "water_setpoint_k": "boiler supply-water setpoint applied, K",
+    "air_setpoint_k": "AHU supply-air heating setpoint applied, K",
+    "water_clipped": "1 if the water setpoint was raised to the outdoor temperature (water_below_outside='clip')",
+    "outside_temp_k": "outdoor temperature at the end of the step, K",
+    "mean_zone_temp_k": "mean zone air temperature at the end of the step, K",
+    "min_zone_temp_k": "coldest zone at the end of the step, K",
+    "max_zone_temp_k": "warmest zone at the end of the step, K",
+    "heating_zones": "VAVs in HEAT mode",
+    "occupants": "people in the building at the end of the step",
+    "occupied_zones": "zones with someone in them",
+    "comfort_violations": "occupied zones outside the thermostat window",
+    "C1": "normalised productivity regret term of the reward",
+    "C2": "normalised energy cost term (capped)",
+    "C3": "normalised carbon term (capped)",
+    "discount": "the environment's discount for this step (sbsim: 0.9)",
+    "time_utc": "UTC epoch seconds at the end of the step",
+    "step": "steps taken this episode",
+}
+"""Keys of every step's `info`, with units; `local_time` (ISO string) is added by `SB1Env`."""
+
+
+class ActionError(ValueError):
+    """An action outside [-1, 1], not finite or of the wrong shape."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an environment. None keeps the scenario's value.
+
+    water_bounds_k / air_bounds_k: native range (K) that actions -1..1 map onto. reward_weights:
+    (productivity, energy cost, carbon). observation: "sbsim" (53) or "fourier" (61).
+    water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
+    setpoint to the outdoor temperature, flagged in info["water_clipped"]).
+    """
+
+    scenario: str = "sb1-summer"
+    fidelity: str = "zone"
+    physics: str | None = None
+    days: int | None = None
+    start: str | None = None
+    calibrated: bool | None = None
+    plan_scale: float | None = None
+    water_bounds_k: tuple[float, float] | None = None
+    air_bounds_k: tuple[float, float] | None = None
+    observation: str = "sbsim"
+    reward_weights: tuple[float, float, float] | None = None
+    env_discount: float = ENV_DISCOUNT
+    water_below_outside: str = "raise"
+    occupancy_normalization: float = 125.0
+
+    def resolve(self) -> Scenario:
+        """The scenario with this config's overrides, or a `ScenarioError` naming the bad setting."""
+        changes = {}
+        for key, field_name in (
+            ("days", "days"),
+            ("start", "start_local"),
+            ("calibrated", "calibrated"),
+            ("plan_scale", "plan_scale"),
+            ("physics", "physics"),
+            ("water_bounds_k", "water_bounds_k"),
+            ("air_bounds_k", "air_bounds_k"),
+        ):
+            value = getattr(self, key)
+            if value is not None:
+                changes[field_name] = tuple(float(v) for v in value) if key.endswith("bounds_k") else value
+        sc = get_scenario(self.scenario, **changes)
+        if isinstance(sc.days, bool) or not isinstance(sc.days, int) or sc.days < 1:
+            raise ScenarioError(f"days must be a whole number >= 1, got {sc.days!r}")
+        for name, (lo, hi), (min_k, max_k) in (
+            ("water_bounds_k", sc.water_bounds_k, WATER_SETPOINT_LIMITS_K),
+            ("air_bounds_k", sc.air_bounds_k, AIR_SETPOINT_LIMITS_K),
+        ):
+            if not (np.isfinite(lo) and np.isfinite(hi) and min_k <= lo < hi <= max_k):
+                raise ScenarioError(
+                    f"{name} ({lo}, {hi}) is not allowed: it needs {min_k} <= low < high <= {max_k} K, "
+                    "what the devices accept"
+                )
+        if self.fidelity not in ("zone", "grid"):
+            raise ScenarioError(f"unknown fidelity {self.fidelity!r}: allowed are 'zone' and 'grid'")
+        if self.observation not in OBSERVATION_SETS:
+            raise ScenarioError(f"unknown observation set {self.observation!r}: allowed are {sorted(OBSERVATION_SETS)}")
+        if self.water_below_outside not in ("raise", "clip"):
+            raise ScenarioError(f"water_below_outside must be 'raise' or 'clip', got {self.water_below_outside!r}")
+        if not 0.0 < self.env_discount <= 1.0:
+            raise ScenarioError(f"env_discount must be in (0, 1], got {self.env_discount}")
+        try:
+            sc.start_utc  # noqa: B018 - parse now so a bad start fails at construction
+            Physics.named(sc.physics)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from exc
+        return sc
+
+
+def make_config(**kwargs) -> EnvConfig:
+    """An `EnvConfig` from keywords; unknown keywords raise `ScenarioError` naming them."""
+    names = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(kwargs) - names)
+    if unknown:
+        raise ScenarioError(f"unknown environment keywords {unknown}: allowed are {sorted(names)}")
+    if "reward_weights" in kwargs and kwargs["reward_weights"] is not None:
+        kwargs["reward_weights"] = tuple(float(w) for w in kwargs["reward_weights"])
+    return EnvConfig(**kwargs)
+
+
+class EnvCore:
+    """B simulated buildings with the env's action mapping, observations and infos."""
+
+    def __init__(self, config: EnvConfig, batch: int) -> None:
+        self.config = config
+        self.scenario = config.resolve()
+        building = build(self.scenario, config.fidelity)
+        if config.reward_weights is not None:
+            p, e, c = config.reward_weights
+            rc = dataclasses.replace(
+                building.reward, productivity_weight=p, energy_cost_weight=e, carbon_emission_weight=c
+            )
+            building = dataclasses.replace(building, reward=rc)
+        self.building = building
+        self.batch = batch
+        self.n_steps = self.scenario.n_steps
+        self.initial = reset_field(self.scenario, building)
+        wl, wh = self.scenario.water_bounds_k
+        al, ah = self.scenario.air_bounds_k
+        self.action_low = np.array([wl, al])
+        self.action_span = np.array([wh - wl, ah - al])
+        low, high = observation_bounds(config.observation, building.n_zones)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.state: SimState | None = None
+        self.last_obs: np.ndarray | None = None
+
+    # --- actions -----------------------------------------------------------------------------
+
+    def native(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Native (water, air) setpoints (B,) of actions (B, 2) in [-1, 1]; `ActionError` otherwise."""
+        a = np.asarray(actions, np.float64)
+        if a.shape != (self.batch, 2):
+            raise ActionError(f"actions must have shape ({self.batch}, 2) for this env, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"actions must be finite, got {a[~np.isfinite(a).all(axis=1)][0].tolist()}")
+        bad = np.abs(a) > 1.0 + ACTION_TOLERANCE
+        if bad.any():
+            row = int(np.flatnonzero(bad.any(axis=1))[0])
+            raise ActionError(f"action {a[row].tolist()} (building {row}) is outside [-1, 1]")
+        native = self.action_low + (a + 1.0) * 0.5 * self.action_span
+        return native[:, 0], native[:, 1]
+
+    # --- reset and step ----------------------------------------------------------------------
+
+    def fresh(self, seeds: list[int]) -> SimState:
+        """New states for len(seeds) episodes; each seed drives that episode's occupants and shuffle."""
+        return reset(
+            self.building,
+            self.scenario.start_utc,
+            len(seeds),
+            self.initial,
+            seeds=seeds,
+            n_steps=self.n_steps,
+            occupancy_seeds=seeds,
+        )
+
+    def reset(self, seeds: list[int]) -> np.ndarray:
+        self.state = self.fresh(seeds)
+        self.last_obs = self._reset_obs(self.state, np.arange(self.batch))
+        return self.last_obs
+
+    def _reset_obs(self, s: SimState, rows: np.ndarray) -> np.ndarray:
+        b = len(rows)
+        hv = self.building.hvac
+        k = s.k[rows]
+        r = Readings(
+            t_utc=s.exo.t[rows, k],
+            outside_k=s.exo.outside_k[rows, k],
+            ahu_flow=np.zeros(b),
+            ahu_max_flow=hv.ahu_max_air_flow,
+            air_setpoint_k=s.air_setpoint[rows],
+            cooling_setpoint_k=hv.ahu_cooling_setpoint_k,
+            water_setpoint_k=s.water_setpoint[rows],
+            water_sensor_k=s.water_sensor[rows],
+            heating_requests=np.zeros(b),
+            damper=np.full((b, self.building.n_zones), 0.1),
+            zone_sensor_k=s.zone_sensor[rows],
+            comfort_now=s.exo.comfort[rows, k],
+            comfort_soon=s.exo.comfort_soon[rows, k],
+            occupants=s.exo.occupancy_obs[rows, k].sum(axis=1).astype(np.float64),
+            occupancy_normalization=self.config.occupancy_normalization,
+        )
+        return observe(r, self.config.observation)
+
+    def done(self) -> np.ndarray:
+        return self.state.k >= self.n_steps
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Step every building: (obs (B, F), reward (B,), truncated (B,), info of (B,) arrays)."""
+        if self.state is None:
+            raise SimulationError("call reset() before step()")
+        if self.done().any():
+            row = int(np.flatnonzero(self.done())[0])
+            raise SimulationError(f"episode {row} has ended after {self.n_steps} steps: call reset() first")
+        water, air = self.native(actions)
+        s = self.state
+        out = step(self.building, s, water, air, clip_water=self.config.water_below_outside == "clip")
+        rows = np.arange(self.batch)
+        k = s.k
+        hv = self.building.hvac
+        occupants = out["occupancy_obs"].sum(axis=1)
+        obs = observe(
+            Readings(
+                t_utc=out["t_end"],
+                outside_k=out["outside_temp_reward"],
+                ahu_flow=out["ahu_air_flow"],
+                ahu_max_flow=hv.ahu_max_air_flow,
+                air_setpoint_k=out["air_setpoint_k"],
+                cooling_setpoint_k=hv.ahu_cooling_setpoint_k,
+                water_setpoint_k=out["water_setpoint_k"],
+                water_sensor_k=out["boiler_supply_water_sensor"],
+                heating_requests=out["boiler_heating_request_count"],
+                damper=out["damper"],
+                zone_sensor_k=s.zone_sensor,
+                comfort_now=s.exo.comfort[rows, k],
+                comfort_soon=s.exo.comfort_soon[rows, k],
+                occupants=occupants,
+                occupancy_normalization=self.config.occupancy_normalization,
+            ),
+            self.config.observation,
+        )
+        zone = out["zone_temp_post"]
+        info = {
+            "electricity_cost_usd": out["electricity_cost_usd"],
+            "gas_cost_usd": out["gas_cost_usd"],
+            "co2_kg": out["co2_kg"],
+            "electricity_cost_capped_usd": out["electricity_cost_capped_usd"],
+            "blower_power_w": out["blower_power_w"],
+            "ahu_thermal_power_w": np.abs(out["q_ahu_w"]),
+            "pump_power_w": out["pump_power_w"],
+            "boiler_gas_w": out["boiler_gas_w"],
+            "electricity_rate_w": out["electricity_rate_w"],
+            "water_setpoint_k": out["water_setpoint_k"],
+            "air_setpoint_k": out["air_setpoint_k"],
+            "water_clipped": out["water_clipped"].astype(np.float64),
+            "outside_temp_k": out["outside_temp_reward"],
+            "mean_zone_temp_k": zone.mean(axis=1),
+            "min_zone_temp_k": zone.min(axis=1),
+            "max_zone_temp_k": zone.max(axis=1),
+            "heating_zones": (out["tstat_mode"] == 1).sum(axis=1).astype(np.float64),
+            "occupants": out["occupancy_reward"].sum(axis=1),
+            "occupied_zones": out["occupied_zones"].astype(np.float64),
+            "comfort_violations": out["comfort_violations"].astype(np.float64),
+            "C1": out["C1"],
+            "C2": out["C2"],
+            "C3": out["C3"],
+            "discount": np.full(self.batch, self.config.env_discount),
+            "time_utc": out["t_end"],
+            "step": k.astype(np.float64),
+        }
+        self.last_obs = obs
+        return obs, out["reward"].astype(np.float64), k >= self.n_steps, info
+
+
+def _local_time(t_utc: float) -> str:
+    return datetime.fromtimestamp(t_utc, UTC).astimezone(ZoneInfo("US/Pacific")).isoformat()
+
+
+class SB1Env(gym.Env):
+    """One SB1 building as a Gymnasium env (see `EnvConfig` for the keywords).
+
+    Action: Box(-1, 1, (2,)) = [supply-water setpoint, AHU supply-air heating setpoint], mapped
+    linearly onto the scenario's bounds (default 310-355 K and 285-300 K). Observation: sbsim's 53
+    features (or 61 with observation="fourier"). Reward: sbsim's 3C regret reward in [-1, 0].
+    An episode is the scenario's days x 288 steps of 300 s; its last step returns truncated=True.
+    `reset(seed=s)` seeds that episode's occupants (and the grid's shuffle); without a seed the next
+    episode seed comes from the env's own generator. info: `INFO_KEYS` plus `local_time`.
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, **kwargs) -> None:
+        self.core = EnvCore(make_config(**kwargs), batch=1)
+        self.observation_space = self.core.observation_space
+        self.action_space = self.core.action_space
+        self.scenario = self.core.scenario
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+        obs = self.core.reset([episode_seed])
+        info = {"episode_seed": episode_seed, "local_time": _local_time(float(self.core.state.t[0]))}
+        return obs[0], info
+
+    def step(self, action):
+        a = np.asarray(action, np.float64)
+        if a.shape != (2,):
+            raise ActionError(f"action must have shape (2,), got {a.shape}")
+        obs, reward, truncated, info = self.core.step(a[None, :])
+        out = {k: float(v[0]) for k, v in info.items()}
+        out["local_time"] = _local_time(out["time_utc"])
+        return obs[0], float(reward[0]), False, bool(truncated[0]), out
+
+
+class SB1VectorEnv(VectorEnv):
+    """B SB1 buildings stepped together in numpy, with gymnasium 1.0's next-step autoreset."""
+
+    metadata = {"autoreset_mode": "next_step"}
+
+    def __init__(self, num_envs: int = 1, **kwargs) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+            raise ScenarioError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        self.core = EnvCore(make_config(**kwargs), batch=num_envs)
+        self.num_envs = num_envs
+        self.single_observation_space = self.core.observation_space
+        self.single_action_space = self.core.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.scenario = self.core.scenario
+        self._rngs: list[np.random.Generator] = []
+        self._autoreset = np.zeros(num_envs, bool)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ScenarioError(f"need {self.num_envs} seeds, got {len(seeds)}")
+        if seed is not None or not self._rngs:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        episode = [
+            int(s) if s is not None else int(r.integers(2**31 - 1)) for s, r in zip(seeds, self._rngs, strict=True)
+        ]
+        obs = self.core.reset(episode)
+        self._autoreset[:] = False
+        return obs.copy(), {"episode_seed": np.array(episode)}
+
+    def step(self, actions):
+        if self._autoreset.any():
+            # Every episode has the same length, so all of them end together; they restart now and
+            # this step's actions are ignored (gymnasium 1.0 next-step autoreset).
+            episode = [int(r.integers(2**31 - 1)) for r in self._rngs]
+            obs = self.core.reset(episode)
+            self._autoreset[:] = False
+            zeros = np.zeros(self.num_envs, bool)
+            return obs.copy(), np.zeros(self.num_envs), zeros, zeros.copy(), {"episode_seed": np.array(episode)}
+        obs, reward, truncated, info = self.core.step(np.asarray(actions, np.float64))
+        self._autoreset = truncated.copy()
+        return obs.copy(), reward, np.zeros(self.num_envs, bool), truncated, info

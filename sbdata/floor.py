@@ -1,0 +1,95 @@
+"""The energy floor of a scenario (`sbdata floor`): min-action days and the schedule baseline beside them.
+
+Rows, each one episode on the scenario's evaluation day (occupants seeded like sbsim):
+- `schedule`, `schedule-sbsim`: the rule-based baselines (intended and sbsim's effective hours);
+- `min-action`: both setpoints at the bottom of the normal range (310 K water, 285 K air): the floor;
+- `min-action-300K`: the same with the water range expanded down to 300 K (the paper's expanded space);
+- `min-action-290K`: expanded to 290 K, where sbsim's `water_temp < outside_temp` assert fires in summer;
+  the row reports the error instead of totals when it does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from sbdata.env import EnvConfig
+from sbdata.evaluate import run_episodes
+from sbdata.policies import Bounds, make_policy
+from sbdata.sim.clock import local_fields
+from sbdata.sim.errors import WaterBelowOutsideError
+
+ROWS = (
+    ("schedule", "schedule", None),
+    ("schedule-sbsim", "schedule-sbsim", None),
+    ("min-action", "min-action", None),
+    ("min-action-300K", "min-action", 300.0),
+    ("min-action-290K", "min-action", 290.0),
+)
+
+
+def utc_offset_hours(t_utc: float, tz: str = "US/Pacific") -> float:
+    """Hours to add to UTC to get local time at `t_utc` (e.g. -7 in PDT)."""
+    f = local_fields([t_utc], tz)
+    utc_hour = (t_utc % 86400.0) / 3600.0
+    offset = f["seconds"][0] / 3600.0 - utc_hour
+    return float((offset + 12.0) % 24.0 - 12.0)
+
+
+def measure_floor(config: EnvConfig) -> dict:
+    """Every row's totals (or its error), plus the floor and the schedule gap. Costs in USD/day."""
+    scenario = config.resolve()
+    seed = scenario.evaluation_seed
+    rows = []
+    for label, policy_name, water_low in ROWS:
+        cfg = config
+        if water_low is not None:
+            cfg = replace(config, water_bounds_k=(water_low, scenario.water_bounds_k[1]))
+        sc = cfg.resolve()
+        bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+        policy = make_policy(policy_name, bounds, utc_offset_h=utc_offset_hours(sc.start_utc))
+        row = {"row": label, "policy": policy_name, "water_bounds_k": list(sc.water_bounds_k)}
+        try:
+            row.update(run_episodes(cfg, policy, [seed])[0].to_dict())
+        except WaterBelowOutsideError as exc:
+            row["error"] = str(exc)
+        rows.append(row)
+    by = {r["row"]: r for r in rows}
+    floor = by["min-action"]["total_cost_usd"]
+    for r in rows:
+        if "total_cost_usd" in r:
+            r["gap_to_floor_usd"] = r["total_cost_usd"] - floor
+            r["gap_to_floor_pct"] = 100.0 * (r["total_cost_usd"] - floor) / floor
+    return {
+        "scenario": scenario.name,
+        "fidelity": config.fidelity,
+        "calibrated": scenario.calibrated,
+        "physics": scenario.physics,
+        "evaluation_seed": seed,
+        "start_local": scenario.start_local,
+        "days": scenario.days,
+        "floor_usd_per_day": floor / scenario.days,
+        "rows": rows,
+        "note": "costs are true costs; sbsim's 160 kW cap applies only inside the reward's C2 term "
+        "(electricity_cost_capped_usd)",
+    }
+
+
+def format_floor(result: dict) -> str:
+    """The rows as a Markdown table."""
+    head = (
+        "| row | water range (K) | cost $ | electricity $ | fans $ | AHU $ | pump $ | gas $ | CO2 kg | "
+        "comfort viol. % | gap to floor |"
+    )
+    lines = [head, "|" + "---|" * 11]
+    for r in result["rows"]:
+        w = f"{r['water_bounds_k'][0]:g}-{r['water_bounds_k'][1]:g}"
+        if "error" in r:
+            lines.append(f"| {r['row']} | {w} | error: {r['error']} |" + " |" * 8)
+            continue
+        lines.append(
+            f"| {r['row']} | {w} | {r['total_cost_usd']:.2f} | {r['electricity_cost_usd']:.2f} | "
+            f"{r['fans_cost_usd']:.2f} | {r['ahu_thermal_cost_usd']:.2f} | {r['pump_cost_usd']:.2f} | "
+            f"{r['gas_cost_usd']:.3f} | {r['co2_kg']:.2f} | {r['comfort_violation_pct']:.1f} | "
+            f"{r['gap_to_floor_pct']:+.1f}% |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,203 @@
+"""Named scenarios: the building, weather, day, physics, action bounds and reset field of an experiment.
+
+`sb1-summer` is the paper's setup (2023-07-06 00:00 US/Pacific, 288 steps, sbsim physics, 15-20 °C).
+`sb1-winter` is a January weekday on sbsim's unused 273-283 K sinusoid, where comfort binds.
+
+sbsim's SB1 reset field (`reset_temps.npy`) and floor plan are not public. By default a scenario is
+*calibrated* (docs/calibration.md): the generated plan's end offices are 10 m wide and the reset
+field is a 3-day conditioned spin-up at 296 K (`sbdata.sim.spinup`). `calibrated=False` gives the
+uncalibrated variant: the generator's default plan and a uniform 294 K start, like the reference runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from sbdata.sim.clock import parse_time
+from sbdata.sim.physics import Physics
+from sbdata.sim.plan_generator import SB1Layout, generate_sb1_plan
+from sbdata.sim.simulator import Building, make_building
+from sbdata.sim.weather import ReplayWeather, SinusoidWeather, Weather
+from sbdata.sim.zone_model import ZoneParams
+
+TIME_ZONE = "US/Pacific"
+STEPS_PER_DAY = 288
+DATA_DIR = Path(__file__).parent / "data"
+
+
+class ScenarioError(ValueError):
+    """An unknown scenario or a setting a scenario cannot take."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experiment setting. Temperatures in K; `start_local` is ISO 8601 in US/Pacific."""
+
+    name: str
+    description: str
+    start_local: str
+    sinusoid_k: tuple[float, float]  # outdoor low at local midnight, high at local noon
+    days: int = 1
+    weather_csv: str | None = None  # an sbsim-format replay file instead of the sinusoid
+    physics: str = "sbsim"
+    plan_seed: int = 0
+    plan_scale: float = 1.0
+    calibrated: bool = True
+    end_office_width_m: float = 10.0  # calibrated plan layout
+    spinup_hold_k: float = 296.0  # calibrated reset field
+    spinup_days: float = 3.0
+    uniform_reset_k: float = 294.0  # uncalibrated reset field
+    water_bounds_k: tuple[float, float] = (310.0, 355.0)
+    air_bounds_k: tuple[float, float] = (285.0, 300.0)
+    evaluation_seed: int = 17321  # sbsim's occupancy seed: the evaluation day's occupants
+
+    @property
+    def start_utc(self) -> float:
+        return parse_time(self.start_local, TIME_ZONE)
+
+    @property
+    def n_steps(self) -> int:
+        return self.days * STEPS_PER_DAY
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with some fields changed; unknown names raise `ScenarioError` naming them."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ScenarioError(f"unknown scenario settings {sorted(unknown)}")
+        return dataclasses.replace(self, **changes)
+
+    def layout(self) -> SB1Layout:
+        return SB1Layout(end_office_width_m=self.end_office_width_m if self.calibrated else None)
+
+    def plan(self) -> np.ndarray:
+        return generate_sb1_plan(self.plan_seed, self.plan_scale, layout=self.layout())
+
+    def weather(self) -> Weather:
+        if self.weather_csv is not None:
+            return ReplayWeather.from_csv(self.weather_csv)
+        return SinusoidWeather(*self.sinusoid_k, clock="local", time_zone=TIME_ZONE)
+
+    def plan_key(self) -> str:
+        """Names the plan and physics a zone network is fitted for."""
+        end = f"end{self.end_office_width_m:g}" if self.calibrated else "default"
+        return f"sb1-seed{self.plan_seed}-scale{self.plan_scale:g}-{end}-{self.physics}"
+
+    def reset_key(self) -> str:
+        """Names the reset field: plan, weather, start and spin-up settings."""
+        if not self.calibrated:
+            return f"uniform{self.uniform_reset_k:g}"
+        weather = self.weather_csv or f"sin{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}"
+        text = f"{self.plan_key()}|{weather}|{self.start_local}|{self.spinup_hold_k}|{self.spinup_days}"
+        return f"spinup-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "sb1-summer": Scenario(
+        name="sb1-summer",
+        description="SB1 summer weekday (the paper's day): 2023-07-06 US/Pacific, outdoor 15-20 °C",
+        start_local="2023-07-06T00:00",
+        sinusoid_k=(288.15, 293.15),
+    ),
+    "sb1-winter": Scenario(
+        name="sb1-winter",
+        description="SB1 winter weekday: 2023-01-12 US/Pacific, outdoor 0-10 °C (sbsim's 273-283 K sinusoid)",
+        start_local="2023-01-12T00:00",
+        sinusoid_k=(273.15, 283.15),
+    ),
+}
+
+
+def get_scenario(name: str | Scenario, **changes) -> Scenario:
+    """The scenario `name` (or a `Scenario`), with `changes` applied."""
+    if isinstance(name, Scenario):
+        base = name
+    elif name in SCENARIOS:
+        base = SCENARIOS[name]
+    else:
+        raise ScenarioError(f"unknown scenario {name!r}: known scenarios are {', '.join(SCENARIOS)}")
+    return base.replace(**changes) if changes else base
+
+
+def cache_dir() -> Path:
+    """Where generated artefacts live: $SBDATA_CACHE, else ~/.cache/sbdata."""
+    return Path(os.environ.get("SBDATA_CACHE", Path.home() / ".cache" / "sbdata"))
+
+
+def zone_params_path(scenario: Scenario) -> Path | None:
+    """The fitted zone network for the scenario's plan: shipped with the package, or in the cache."""
+    for base in (DATA_DIR / "zone", cache_dir() / "zone"):
+        path = base / f"{scenario.plan_key()}.npz"
+        if path.exists():
+            return path
+    return None
+
+
+@lru_cache(maxsize=8)
+def _load_zone_params(path: str) -> ZoneParams:
+    return ZoneParams.load(path)
+
+
+@lru_cache(maxsize=4)
+def _plan(scenario: Scenario) -> np.ndarray:
+    return scenario.plan()
+
+
+def build(scenario: Scenario, fidelity: str = "zone", physics: Physics | None = None) -> Building:
+    """The scenario's building at `fidelity` ("zone" or "grid")."""
+    physics = physics or Physics.named(scenario.physics)
+    params = None
+    if fidelity == "zone":
+        path = zone_params_path(scenario)
+        if path is None:
+            raise ScenarioError(
+                f"no fitted zone network for plan {scenario.plan_key()!r}: fit one with "
+                f"`sbdata fit-zone {scenario.name}` (it writes to {cache_dir() / 'zone'}), or use fidelity='grid'"
+            )
+        params = _load_zone_params(str(path))
+    return make_building(_plan(scenario), scenario.weather(), physics, fidelity=fidelity, zone_params=params)
+
+
+def reset_field(scenario: Scenario, building: Building, progress: bool = False) -> float | np.ndarray:
+    """The scenario's initial thermal state for `building`.
+
+    Uncalibrated: the uniform temperature. Calibrated, zone fidelity: the shipped or cached node
+    temperatures of the spin-up field. Calibrated, grid fidelity: the spin-up field itself, computed
+    once (a few minutes at full size) and cached.
+    """
+    if not scenario.calibrated:
+        return scenario.uniform_reset_k
+    key = scenario.reset_key()
+    if building.fidelity == "zone":
+        for base in (DATA_DIR / "reset", cache_dir() / "reset"):
+            path = base / f"{key}.npz"
+            if path.exists():
+                with np.load(path) as d:
+                    return d["nodes"]
+        field = grid_reset_field(scenario, progress=progress)
+        return building.thermal.field_to_nodes(field)[0]
+    return grid_reset_field(scenario, progress=progress)
+
+
+def grid_reset_field(scenario: Scenario, progress: bool = False) -> np.ndarray:
+    """The calibrated (H, W) spin-up field of the scenario, from the cache or computed and cached."""
+    from sbdata.sim.spinup import conditioned_spinup
+
+    path = cache_dir() / "reset" / f"{scenario.reset_key()}-grid.npy"
+    if path.exists():
+        return np.load(path)
+    building = build(scenario, fidelity="grid")
+    field = conditioned_spinup(
+        building, scenario.start_utc, scenario.spinup_days, scenario.spinup_hold_k, progress=progress
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, field)
+    os.replace(tmp, path)
+    return field

@@ -1,0 +1,195 @@
+"""The Gymnasium env, the native vector env, observations and their errors (tiny plan, both fidelities)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sbdata  # noqa: F401 - registers the ids
+from sbdata.env import INFO_KEYS, ActionError, SB1Env, SB1VectorEnv
+from sbdata.observations import FOURIER_NAMES, SBSIM_NAMES
+from sbdata.scenarios import ScenarioError
+from sbdata.sim.errors import SimulationError, WaterBelowOutsideError
+
+MIN = np.array([-1.0, -1.0], np.float32)
+
+
+def rollout(env, seed, actions):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, te, tr, info = env.step(a)
+        out.append((obs, r, info["electricity_cost_usd"], info["mean_zone_temp_k"]))
+    return out
+
+
+@pytest.mark.parametrize("fidelity", ["zone", "grid"])
+def test_check_env_passes(tiny_env, fidelity):
+    env = gym.make("sbdata/SB1-v0", fidelity=fidelity, **tiny_env)
+    check_env(env.unwrapped)
+
+
+def test_registered_ids_and_spaces(tiny_env):
+    env = gym.make("sbdata/SB1Winter-v0", **tiny_env)
+    assert env.unwrapped.scenario.name == "sb1-winter"
+    assert env.observation_space.shape == (53,) and env.observation_space.dtype == np.float32
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))
+    fourier = gym.make("sbdata/SB1-v0", observation="fourier", **tiny_env)
+    obs, _ = fourier.reset(seed=0)
+    assert obs.shape == (61,) == (len(FOURIER_NAMES),)
+
+
+def test_reset_observation_matches_sbsim(tiny_env):
+    """Spec §8 at the SB1 start: time features in UTC, zone sensors at 0 K, boiler at its 360 K reset."""
+    env = SB1Env(**tiny_env)
+    obs, info = env.reset(seed=17321)
+    f = dict(zip(SBSIM_NAMES, obs.tolist(), strict=True))
+    assert f["hod_cos_000"] == pytest.approx(-0.2588, abs=1e-4) and f["hod_sin_000"] == pytest.approx(0.9659, abs=1e-4)
+    assert f["dow_cos_000"] == pytest.approx(-0.9010, abs=1e-4) and f["dow_sin_000"] == pytest.approx(0.4339, abs=1e-4)
+    assert f["cooling_request_count"] == pytest.approx(5.2)
+    assert f["differential_pressure_setpoint"] == pytest.approx(-19.13, abs=0.01)
+    assert f["supply_air_cooling_temperature_setpoint"] == pytest.approx(4.857, abs=1e-3)
+    assert f["zone_air_temperature_sensor_h_285.00"] == 1.0
+    assert f["supply_water_setpoint"] == pytest.approx((360 - 320.261985) / 15.4982, abs=1e-4)
+    assert f["supply_air_flowrate_setpoint_h_0.00"] == 1.0
+    assert f["num_occupants"] == pytest.approx(-125 / 126)
+    assert info["local_time"] == "2023-07-06T00:00:00-07:00"
+    obs, *_ = env.step(MIN)
+    f = dict(zip(SBSIM_NAMES, obs.tolist(), strict=True))
+    assert f["supply_water_setpoint"] == pytest.approx((310 - 320.261985) / 15.4982, abs=1e-4)
+    assert f["supply_air_heating_temperature_setpoint"] == pytest.approx((285 - 289.329414) / np.sqrt(3.186769), 1e-4)
+    assert f["zone_air_temperature_sensor_h_294.00"] == 1.0  # the 294 K start, read at setup
+
+
+@pytest.mark.parametrize("fidelity", ["zone", "grid"])
+def test_same_seed_same_trajectory_other_seed_differs(tiny_env, fidelity):
+    env = SB1Env(fidelity=fidelity, days=1, **tiny_env)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (150, 2)).astype(np.float32)
+    a, b, c = rollout(env, 5, actions), rollout(env, 5, actions), rollout(env, 6, actions)
+    np.testing.assert_array_equal(a[0], b[0])
+    for x, y in zip(a[1:], b[1:], strict=True):
+        np.testing.assert_array_equal(x[0], y[0])
+        assert x[1:] == y[1:]
+    assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a[1:], c[1:], strict=True))
+
+
+def test_episode_truncates_and_info_is_complete(tiny_env):
+    env = SB1Env(**tiny_env)
+    env.reset(seed=1)
+    for k in range(288):
+        _, reward, terminated, truncated, info = env.step(MIN)
+        assert not terminated and truncated == (k == 287)
+        assert -1.0 <= reward <= 0.0
+    assert set(INFO_KEYS) | {"local_time"} == set(info)
+    assert info["discount"] == 0.9 and info["step"] == 288
+    assert info["local_time"] == "2023-07-07T00:00:00-07:00"
+    with pytest.raises(SimulationError, match="ended after 288 steps"):
+        env.step(MIN)
+
+
+def test_unseeded_resets_follow_the_first_seed(tiny_env):
+    env = SB1Env(**tiny_env)
+    env.reset(seed=11)
+    first = [env.reset()[1]["episode_seed"] for _ in range(3)]
+    env.reset(seed=11)
+    assert [env.reset()[1]["episode_seed"] for _ in range(3)] == first
+
+
+def test_vector_env_equals_single_envs_step_for_step(tiny_env):
+    """B sub-envs in one numpy step == B single envs seeded seed+i, across an autoreset."""
+    n = 3
+    vec = SB1VectorEnv(num_envs=n, **tiny_env)
+    singles = [SB1Env(**tiny_env) for _ in range(n)]
+    rng = np.random.default_rng(1)
+    obs_v, _ = vec.reset(seed=40)
+    obs_s = [e.reset(seed=40 + i)[0] for i, e in enumerate(singles)]
+    np.testing.assert_array_equal(obs_v, np.stack(obs_s))
+    for k in range(288 + 20):
+        a = rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+        obs_v, r_v, te_v, tr_v, info_v = vec.step(a)
+        if k == 288:  # next-step autoreset: reset obs, reward 0, no termination
+            assert not tr_v.any() and not te_v.any() and (r_v == 0).all()
+            obs_s = [e.reset()[0] for e in singles]
+            np.testing.assert_array_equal(obs_v, np.stack(obs_s))
+            continue
+        steps = [e.step(a[i]) for i, e in enumerate(singles)]
+        np.testing.assert_array_equal(obs_v, np.stack([s[0] for s in steps]))
+        np.testing.assert_array_equal(r_v, [s[1] for s in steps])
+        np.testing.assert_array_equal(tr_v, [s[3] for s in steps])
+        np.testing.assert_array_equal(info_v["electricity_cost_usd"], [s[4]["electricity_cost_usd"] for s in steps])
+    assert vec.observation_space.shape == (n, 53) and vec.action_space.shape == (n, 2)
+
+
+def test_make_vec_uses_the_native_vector_env(tiny_env):
+    vec = gym.make_vec("sbdata/SB1-v0", num_envs=2, vectorization_mode="vector_entry_point", **tiny_env)
+    assert isinstance(vec.unwrapped, SB1VectorEnv)
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (2, 53)
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.array([np.nan, 0.0]), "finite"),
+        (np.array([1.5, 0.0]), r"outside \[-1, 1\]"),
+        (np.array([0.0, 0.0, 0.0]), "shape"),
+    ],
+)
+def test_bad_actions_are_named(tiny_env, action, message):
+    env = SB1Env(**tiny_env)
+    env.reset(seed=0)
+    with pytest.raises(ActionError, match=message):
+        env.step(action)
+
+
+def test_bad_vector_actions_are_named(tiny_env):
+    vec = SB1VectorEnv(num_envs=2, **tiny_env)
+    vec.reset(seed=0)
+    with pytest.raises(ActionError, match=r"shape \(2, 2\)"):
+        vec.step(np.zeros((3, 2)))
+    with pytest.raises(ActionError, match=r"building 1"):
+        vec.step(np.array([[0.0, 0.0], [0.0, -1.2]]))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"scenario": "sb9"}, "unknown scenario 'sb9'"),
+        ({"colour": "red"}, r"unknown environment keywords \['colour'\]"),
+        ({"water_bounds_k": (250.0, 355.0)}, r"water_bounds_k \(250.0, 355.0\) is not allowed"),
+        ({"air_bounds_k": (300.0, 290.0)}, "low < high"),
+        ({"observation": "pixels"}, "unknown observation set"),
+        ({"fidelity": "voxel"}, "unknown fidelity"),
+        ({"days": 0}, "days must be"),
+        ({"water_below_outside": "ignore"}, "'raise' or 'clip'"),
+    ],
+)
+def test_bad_keywords_are_named(tiny_env, kwargs, message):
+    with pytest.raises(ScenarioError, match=message):
+        SB1Env(**{**tiny_env, **kwargs})
+
+
+def test_water_below_outside_raises_or_clips(tiny_env):
+    """The paper's 290 K case: the water setpoint drops under the 15-20 °C outdoor air."""
+    low = {"water_bounds_k": (290.0, 355.0)}
+    env = SB1Env(**tiny_env, **low)
+    env.reset(seed=0)
+    with pytest.raises(WaterBelowOutsideError, match="water_temp 290.00 K < outside_temp"):
+        for _ in range(288):
+            env.step(MIN)
+    clip = SB1Env(**tiny_env, **low, water_below_outside="clip")
+    clip.reset(seed=0)
+    flags = [clip.step(MIN)[4] for _ in range(288)]
+    clipped = [i for i in flags if i["water_clipped"]]
+    assert clipped and all(i["water_setpoint_k"] >= i["outside_temp_k"] for i in clipped)
+    assert any(not i["water_clipped"] and i["water_setpoint_k"] == 290.0 for i in flags)
+
+
+def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
+    monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))
+    with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer`"):
+        SB1Env(plan_scale=0.2, calibrated=False)
