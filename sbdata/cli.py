@@ -336,6 +336,12 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="the generator's default plan and a uniform 294 K start instead of the calibrated reset field",
     )
+    parser.add_argument(
+        "--plan-scale",
+        type=_number,
+        metavar="S",
+        help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and their own fit-zone",
+    )
 
 
 def env_config(args: argparse.Namespace):
@@ -346,6 +352,7 @@ def env_config(args: argparse.Namespace):
         fidelity=args.fidelity,
         physics=args.physics,
         calibrated=False if args.uncalibrated else None,
+        plan_scale=args.plan_scale,
     )
 
 

@@ -235,14 +235,15 @@ class EnvCore:
         """Step every building: (obs (B, F), reward (B,), truncated (B,), info of (B,) arrays)."""
         if self.state is None:
             raise SimulationError("call reset() before step()")
-        if self.done().any():
-            row = int(np.flatnonzero(self.done())[0])
+        done = self.done()
+        if done.any():
+            row = int(np.flatnonzero(done)[0])
             raise SimulationError(f"episode {row} has ended after {self.n_steps} steps: call reset() first")
         water, air = self.native(actions)
         s = self.state
         out = step(self.building, s, water, air, clip_water=self.config.water_below_outside == "clip")
-        rows = np.arange(self.batch)
         k = s.k
+        k0 = int(k[0])  # every episode of a core is at the same step: they reset together
         hv = self.building.hvac
         occupants = out["occupancy_obs"].sum(axis=1)
         obs = observe(
@@ -258,8 +259,8 @@ class EnvCore:
                 heating_requests=out["boiler_heating_request_count"],
                 damper=out["damper"],
                 zone_sensor_k=s.zone_sensor,
-                comfort_now=s.exo.comfort[rows, k],
-                comfort_soon=s.exo.comfort_soon[rows, k],
+                comfort_now=s.exo.comfort[:, k0],
+                comfort_soon=s.exo.comfort_soon[:, k0],
                 occupants=occupants,
                 occupancy_normalization=self.config.occupancy_normalization,
             ),
@@ -292,7 +293,7 @@ class EnvCore:
             "C3": out["C3"],
             "discount": np.full(self.batch, self.config.env_discount),
             "time_utc": out["t_end"],
-            "step": k.astype(np.float64),
+            "step": np.full(self.batch, float(k0)),
         }
         self.last_obs = obs
         return obs, out["reward"].astype(np.float64), k >= self.n_steps, info

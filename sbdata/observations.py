@@ -78,18 +78,14 @@ class Readings:
     occupancy_normalization: float = OCCUPANCY_NORMALIZATION
 
 
-def _z(x: np.ndarray, stats: tuple[float, float]) -> np.ndarray:
-    return (np.asarray(x, np.float64) - stats[0]) / stats[1]
-
-
 def histogram(values: np.ndarray, bins: np.ndarray) -> np.ndarray:
     """sbsim's HistogramReducer: fractions of values per bin; values clipped to [b_0, b_-1] (B, len(bins))."""
-    v = np.clip(values, bins[0], bins[-1])
-    idx = np.searchsorted(bins, v, side="right") - 1
     b, n = values.shape
-    counts = np.zeros((b, len(bins)))
-    np.add.at(counts, (np.repeat(np.arange(b), n), idx.ravel()), 1.0)
-    return counts / n
+    nb = len(bins)
+    idx = np.searchsorted(bins, values, side="right") - 1  # below b_0 gives -1, clipped into bin 0 next
+    np.clip(idx, 0, nb - 1, out=idx)
+    idx += (np.arange(b) * nb)[:, None]
+    return np.bincount(idx.ravel(), minlength=b * nb).reshape(b, nb) / n
 
 
 def _time_features(t_utc: np.ndarray, hod_harmonics: int, dow_harmonics: int) -> np.ndarray:
@@ -105,50 +101,74 @@ def _time_features(t_utc: np.ndarray, hod_harmonics: int, dow_harmonics: int) ->
     return np.stack(cols, axis=1)
 
 
+_AHU_MEAN = np.array(
+    [
+        COOLING_REQUEST[0],
+        DIFFERENTIAL_PRESSURE_SETPOINT[0],
+        0.0,
+        OUTSIDE_AIR_FLOW[0],
+        OUTSIDE_AIR_TEMP[0],
+        SUPPLY_AIR_SETPOINT[0],
+        0.0,
+        SUPPLY_AIR_SETPOINT[0],
+        SUPPLY_FAN_SPEED[0],
+        0.0,
+        SUPPLY_WATER_SETPOINT[0],
+        SUPPLY_WATER_SENSOR[0],
+    ]
+)
+_AHU_STD = np.array(
+    [
+        COOLING_REQUEST[1],
+        DIFFERENTIAL_PRESSURE_SETPOINT[1],
+        1.0,
+        OUTSIDE_AIR_FLOW[1],
+        OUTSIDE_AIR_TEMP[1],
+        SUPPLY_AIR_SETPOINT[1],
+        1.0,
+        SUPPLY_AIR_SETPOINT[1],
+        SUPPLY_FAN_SPEED[1],
+        1.0,
+        SUPPLY_WATER_SETPOINT[1],
+        SUPPLY_WATER_SENSOR[1],
+    ]
+)
+
+
 def observe(r: Readings, kind: str = "sbsim") -> np.ndarray:
     """Observation vectors (B, 53) for "sbsim" or (B, 61) for "fourier", float32."""
     if kind not in OBSERVATION_SETS:
         raise ValueError(f"unknown observation set {kind!r}: allowed are {sorted(OBSERVATION_SETS)}")
     b, z = r.damper.shape
-    fan = r.ahu_flow / r.ahu_max_flow
-    ahu = np.stack(
-        [
-            _z(np.full(b, float(z)), COOLING_REQUEST),
-            _z(np.full(b, 10_000.0), DIFFERENTIAL_PRESSURE_SETPOINT),
-            fan,
-            _z(0.7 * r.ahu_flow, OUTSIDE_AIR_FLOW),
-            _z(r.outside_k, OUTSIDE_AIR_TEMP),
-            _z(np.full(b, r.cooling_setpoint_k), SUPPLY_AIR_SETPOINT),
-            r.ahu_flow,
-            _z(r.air_setpoint_k, SUPPLY_AIR_SETPOINT),
-            _z(fan, SUPPLY_FAN_SPEED),
-            r.heating_requests.astype(np.float64),
-            _z(r.water_setpoint_k, SUPPLY_WATER_SETPOINT),
-            _z(r.water_sensor_k, SUPPLY_WATER_SENSOR),
-        ],
-        axis=1,
-    )
-    flow_setpoint = np.zeros((b, len(FLOW_SETPOINT_BINS)))
-    flow_setpoint[:, 0] = 1.0  # every VAV reports 0.035, the first bin
     harmonics = (1, 1) if kind == "sbsim" else (4, 2)
+    n_time = 2 * sum(harmonics)
+    out = np.empty((b, 46 + n_time + 3))
+    fan = r.ahu_flow / r.ahu_max_flow
+    raw = out[:, :12]
+    raw[:, 0] = z
+    raw[:, 1] = 10_000.0
+    raw[:, 2] = fan
+    raw[:, 3] = 0.7 * r.ahu_flow
+    raw[:, 4] = r.outside_k
+    raw[:, 5] = r.cooling_setpoint_k
+    raw[:, 6] = r.ahu_flow
+    raw[:, 7] = r.air_setpoint_k
+    raw[:, 8] = fan
+    raw[:, 9] = r.heating_requests
+    raw[:, 10] = r.water_setpoint_k
+    raw[:, 11] = r.water_sensor_k
+    raw -= _AHU_MEAN
+    raw /= _AHU_STD
+    out[:, 12:18] = histogram(r.damper, DAMPER_BINS)
+    out[:, 18:27] = 0.0
+    out[:, 18] = 1.0  # every VAV reports a 0.035 flow setpoint: the first bin
+    out[:, 27:46] = histogram(r.zone_sensor_k, ZONE_TEMP_BINS)
+    out[:, 46 : 46 + n_time] = _time_features(r.t_utc, *harmonics)
     c = r.occupancy_normalization
-    aux = np.stack(
-        [
-            r.comfort_now.astype(np.float64),
-            r.comfort_soon.astype(np.float64),
-            (np.floor(r.occupants) - c) / (c + 1.0),
-        ],
-        axis=1,
-    )
-    parts = [
-        ahu,
-        histogram(r.damper, DAMPER_BINS),
-        flow_setpoint,
-        histogram(r.zone_sensor_k, ZONE_TEMP_BINS),
-        _time_features(r.t_utc, *harmonics),
-        aux,
-    ]
-    return np.concatenate(parts, axis=1).astype(np.float32)
+    out[:, -3] = r.comfort_now
+    out[:, -2] = r.comfort_soon
+    out[:, -1] = (np.floor(r.occupants) - c) / (c + 1.0)
+    return out.astype(np.float32)
 
 
 def observation_bounds(kind: str, n_zones: int) -> tuple[np.ndarray, np.ndarray]:

@@ -5,6 +5,8 @@ Shapes: per-building quantities are (B,), per-zone quantities (B, Z).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from sbdata.sim.config import AIR_HEAT_CAPACITY, GRAVITY, WATER_DENSITY, WATER_HEAT_CAPACITY, HvacConfig
@@ -133,6 +135,7 @@ def boiler_return_temp_water_side(
     return np.where(m_water > 0, np.maximum(ret, supply_air_k), 0.0)
 
 
+@lru_cache(maxsize=16)
 def tank_loss_coefficient(cfg: HvacConfig) -> float:
     """Heat loss of the insulated cylindrical tank per kelvin above outside (W/K); 6.2508 for SB1."""
     r1 = cfg.tank_radius_m

@@ -13,6 +13,8 @@ def zone_productivity(
     """Productivity per person-hour ($/h) for each zone temperature (B, Z) and window (B,)."""
     lo, hi = heating_sp[:, None], cooling_sp[:, None]
     p_max, d, kappa = cfg.max_productivity_per_hour, cfg.productivity_midpoint_delta_k, cfg.productivity_decay_stiffness
+    if not ((zone_temp < lo) | (zone_temp > hi)).any():  # everyone inside the window: no exponentials needed
+        return np.full(zone_temp.shape, p_max)
     below = p_max / (1.0 + np.exp(-kappa * (zone_temp - (lo - d))))
     above = p_max * (1.0 - 1.0 / (1.0 + np.exp(-kappa * (zone_temp - (hi + d)))))
     return np.where(zone_temp < lo, below, np.where(zone_temp > hi, above, p_max))

@@ -197,6 +197,10 @@ def reset(
 
 def check_setpoints(water_k: np.ndarray, air_k: np.ndarray, batch: int) -> tuple[np.ndarray, np.ndarray]:
     """Native setpoints as (B,) float64, or a `SetpointError` naming the bad value."""
+    w, a = np.asarray(water_k, np.float64), np.asarray(air_k, np.float64)
+    (wl, wh), (al, ah) = WATER_SETPOINT_LIMITS_K, AIR_SETPOINT_LIMITS_K
+    if w.shape == a.shape == (batch,) and wl <= w.min() and w.max() <= wh and al <= a.min() and a.max() <= ah:
+        return w, a  # the common case, checked in four reductions (NaN fails them and is named below)
     out = []
     for name, value, (lo, hi) in (
         ("water", water_k, WATER_SETPOINT_LIMITS_K),
@@ -235,9 +239,15 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     if (k >= exo.n_steps).any():
         b = int(np.flatnonzero(k >= exo.n_steps)[0])
         raise SimulationError(f"building {b} has finished its {exo.n_steps}-step episode: reset it before stepping")
-    rows = np.arange(batch)
-    t0, t1 = exo.t[rows, k], exo.t[rows, k + 1]
-    t_inf0, t_inf1 = exo.outside_k[rows, k], exo.outside_k[rows, k + 1]
+    # Index of each episode's current step: a plain column when every episode is at the same step.
+    if k.min() == k.max():
+        k0 = int(k[0])
+        now, nxt = (slice(None), k0), (slice(None), k0 + 1)
+    else:
+        rows = np.arange(batch)
+        now, nxt = (rows, k), (rows, k + 1)
+    t0, t1 = exo.t[now], exo.t[nxt]
+    t_inf0, t_inf1 = exo.outside_k[now], exo.outside_k[nxt]
     clipped = np.zeros(batch, bool)
     if clip_water:
         floor = np.maximum(t_inf0, t_inf1)
@@ -246,8 +256,8 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
 
     # Setup at t_k: thermostats and VAV settings from the pre-solve zone means.
     zone_pre = state.zone_temp
-    comfort0 = exo.comfort[rows, k]
-    heat_sp0, cool_sp0 = exo.heat_sp_k[rows, k], exo.cool_sp_k[rows, k]
+    comfort0 = exo.comfort[now]
+    heat_sp0, cool_sp0 = exo.heat_sp_k[now], exo.cool_sp_k[now]
     state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
     state.comfort_before = comfort0
     state.zone_sensor = zone_pre
@@ -276,13 +286,13 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     begin = state.water_sensor
     state.water_sensor = devices.ramp_water_sensor(begin, water_k, np.full(batch, dt), hv)
     state.tank_change = state.water_sensor - begin
-    occ_obs = exo.occupancy_obs[rows, k + 1].astype(np.float64)
+    occ_obs = exo.occupancy_obs[nxt].astype(np.float64)
 
     # Reward at t_{k+1}.
     zone_post = state.zone_temp = th.zone_means(temp)
-    comfort1 = exo.comfort[rows, k + 1]
-    heat_sp1, cool_sp1 = exo.heat_sp_k[rows, k + 1], exo.cool_sp_k[rows, k + 1]
-    occ = exo.occupancy_reward[rows, k].astype(np.float64)
+    comfort1 = exo.comfort[nxt]
+    heat_sp1, cool_sp1 = exo.heat_sp_k[nxt], exo.cool_sp_k[nxt]
+    occ = exo.occupancy_reward[now].astype(np.float64)
     t_rec1 = th.recirculation(temp, t_inf1)
     t_mix1, t_sa1 = devices.ahu_supply_air(t_rec1, t_inf1, air_k, hv)
     blower = devices.blower_power(flow, hv)
@@ -300,7 +310,7 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     gas = np.maximum(flow_heat + tank_loss + tank_heat, 0.0)
     electricity = blower + np.abs(q_ahu) + pump
 
-    price_e, price_g, co2_e = exo.price_e[rows, k], exo.price_g[rows, k], exo.co2_e[rows, k]
+    price_e, price_g, co2_e = exo.price_e[now], exo.price_g[now], exo.co2_e[now]
     co2_g = tariffs.gas_co2_kg_per_j()
     rc = building.reward
     elec_c = np.minimum(electricity, rc.max_electricity_rate_w)

@@ -24,6 +24,11 @@ from scipy import ndimage
 
 from sbdata.sim.floorplan import FloorPlan
 
+try:  # scipy's own CSR x dense kernel, called directly: the `@` operator costs ~15 µs of checks per call
+    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
+except ImportError:  # pragma: no cover - a scipy that moved it
+    _csr_matvecs = None
+
 LAYER_EDGES_CELLS = (5, 20)
 WALL_LAYER = 3  # exterior wall behind the shell
 SHELL_LAYER = 4  # exterior-wall cells touching outside space
@@ -141,6 +146,15 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
     return (m + m.T).astype(bool).tocsr()
 
 
+def csr_times(a: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """a @ x for a C-contiguous float64 (n, B) x; each output sums its row's terms in stored order."""
+    if _csr_matvecs is None:
+        return a @ x
+    out = np.zeros((a.shape[0], x.shape[1]))
+    _csr_matvecs(a.shape[0], a.shape[1], x.shape[1], a.indptr, a.indices, a.data, x.ravel(), out.ravel())
+    return out
+
+
 def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndarray:
     """(B, n) node temperatures (K) of grids (B, H, W) or (B, H*W): each node's cell mean."""
     inside = cell_node >= 0
@@ -159,6 +173,8 @@ class ZoneModel:
     shape: tuple[int, int]
     n_zones: int
     zone_mean: sp.csr_matrix  # (Z, n): zone means = zone_mean @ x
+    rec: sp.csr_matrix  # (1, n): return-air weights
+    heat_gain: np.ndarray  # (n,) K per W of the node's zone heat
 
     fidelity = "zone"
 
@@ -176,7 +192,20 @@ class ZoneModel:
         air = params.node_weight > 0
         nodes_ = np.flatnonzero(air)
         mean = sp.csr_matrix((params.node_weight[air], (params.node_zone[air], nodes_)), shape=(z, params.n_nodes))
-        return cls(params=params, cell_node=nodes, shape=fp.shape, n_zones=z, zone_mean=mean)
+        bq = params.bq.tocsr()
+        if np.any(np.diff(bq.indptr) > 1) or not np.array_equal(bq.indices, params.node_zone[np.diff(bq.indptr) > 0]):
+            raise ValueError("zone parameters: each node must take heat from its own zone only")
+        gain = np.zeros(params.n_nodes)
+        gain[np.diff(bq.indptr) > 0] = bq.data
+        return cls(
+            params=params,
+            cell_node=nodes,
+            shape=fp.shape,
+            n_zones=z,
+            zone_mean=mean,
+            rec=sp.csr_matrix(params.rec_weight[None, :]),
+            heat_gain=gain,
+        )
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
         """Node temperatures (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean."""
@@ -194,28 +223,33 @@ class ZoneModel:
                 f"initial temperature for the zone fidelity must be a scalar, ({n},) nodes or a "
                 f"{self.shape} field, got shape {v.shape}"
             )
-        x = np.broadcast_to(v, (batch, n)).copy()
+        x = np.asfortranarray(np.broadcast_to(v, (batch, n)))
         if not np.all(np.isfinite(x)):
             raise ValueError("initial temperature must be finite (K)")
         return x
 
-    # Sparse products sum each row's terms in one fixed order whatever the batch size, so a building
-    # steps identically alone or in a batch (dense BLAS products do not promise that).
+    # The state is kept as an F-ordered (B, n) array, i.e. a C-ordered (n, B) one transposed, so the
+    # sparse products below run over contiguous columns. Sparse products sum each row's terms in one
+    # fixed order whatever the batch size, so a building steps identically alone or in a batch
+    # (dense BLAS products do not promise that).
 
     def zone_means(self, x: np.ndarray) -> np.ndarray:
         """Mean air temperature of every zone (B, Z), K."""
-        return np.ascontiguousarray((self.zone_mean @ x.T).T)
+        return np.ascontiguousarray(csr_times(self.zone_mean, np.ascontiguousarray(x.T)).T)
 
     def recirculation(self, x: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
         """Air-handler return temperature (B,), K."""
         p = self.params
-        return (x * p.rec_weight).sum(axis=1) + p.rec_out * outside_k + p.rec_const
+        return csr_times(self.rec, np.ascontiguousarray(x.T))[0] + p.rec_out * outside_k + p.rec_const
 
     def advance(
         self, x: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One step: (new nodes, zeros for Jacobi iterations, zeros for the last increment)."""
         p = self.params
-        new = (p.a @ x.T + p.bq @ zone_q.T).T + outside_k[:, None] * p.e + p.c
+        new = csr_times(p.a, np.ascontiguousarray(x.T))  # (n, B)
+        new += (zone_q[:, p.node_zone] * self.heat_gain).T
+        new += p.e[:, None] * outside_k[None, :]
+        new += p.c[:, None]
         zeros = np.zeros(x.shape[0])
-        return new, zeros, zeros
+        return new.T, zeros, zeros

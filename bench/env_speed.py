@@ -1,0 +1,114 @@
+"""Environment speed: single-env steps/s and vector-env env-steps/s at B = 1, 64, 1024 (zone fidelity),
+against the grid fidelity and sbsim's 4.75 s per step (its full-size RL path on this machine type).
+
+    python bench/env_speed.py                # the full-size sb1-summer scenario
+    python bench/env_speed.py --episodes 2   # more episodes per measurement
+
+Figures are whole episodes (288 steps) with random actions, reset included; the reset share is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+import sbdata  # noqa: F401
+from sbdata.env import SB1Env, SB1VectorEnv
+
+SBSIM_S_PER_STEP = 4.75
+
+
+def single(kwargs: dict, episodes: int) -> dict:
+    env = SB1Env(**kwargs)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (288, 2)).astype(np.float32)
+    env.reset(seed=0)
+    for a in actions[:10]:
+        env.step(a)  # warm-up
+    reset_s = step_s = 0.0
+    steps = 0
+    for e in range(episodes):
+        t = time.perf_counter()
+        env.reset(seed=e)
+        reset_s += time.perf_counter() - t
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        step_s += time.perf_counter() - t
+        steps += len(actions)
+    return {
+        "steps_per_s": steps / (reset_s + step_s),
+        "step_only_per_s": steps / step_s,
+        "day_s": (reset_s + step_s) / episodes,
+        "reset_share": reset_s / (reset_s + step_s),
+    }
+
+
+def vector(kwargs: dict, batch: int, episodes: int) -> dict:
+    env = SB1VectorEnv(num_envs=batch, **kwargs)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (288, batch, 2)).astype(np.float32)
+    env.reset(seed=0)
+    env.step(actions[0])
+    reset_s = step_s = 0.0
+    for e in range(episodes):
+        t = time.perf_counter()
+        env.reset(seed=1000 * e)
+        reset_s += time.perf_counter() - t
+        t = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        step_s += time.perf_counter() - t
+    steps = episodes * 288 * batch
+    return {
+        "env_steps_per_s": steps / (reset_s + step_s),
+        "step_only_per_s": steps / step_s,
+        "reset_share": reset_s / (reset_s + step_s),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", default="sb1-summer")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--plan-scale", type=float, default=None, help="a smaller plan (needs its zone fit)")
+    parser.add_argument("--grid-steps", type=int, default=12, help="grid-fidelity steps to time (0 to skip)")
+    args = parser.parse_args()
+    kwargs = {"scenario": args.scenario}
+    if args.plan_scale is not None:
+        kwargs.update(plan_scale=args.plan_scale, calibrated=False)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} {platform.python_version()}"
+    )
+    s = single(kwargs, args.episodes)
+    print(
+        f"single env, zone fidelity: {s['steps_per_s']:,.0f} steps/s (steps only {s['step_only_per_s']:,.0f}); "
+        f"one day {1000 * s['day_s']:.1f} ms; reset {100 * s['reset_share']:.1f}% of it; "
+        f"{SBSIM_S_PER_STEP * s['steps_per_s']:,.0f}x sbsim"
+    )
+    print("| B | env-steps/s | steps only | reset share | x sbsim |")
+    print("|---|---|---|---|---|")
+    for b in (1, 64, 1024):
+        v = vector(kwargs, b, args.episodes)
+        print(
+            f"| {b} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | {100 * v['reset_share']:.1f}% | "
+            f"{SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
+        )
+    if args.grid_steps:
+        env = SB1Env(fidelity="grid", **kwargs)
+        env.reset(seed=0)
+        env.step(np.zeros(2, np.float32))
+        t = time.perf_counter()
+        for _ in range(args.grid_steps):
+            env.step(np.zeros(2, np.float32))
+        g = (time.perf_counter() - t) / args.grid_steps
+        print(
+            f"grid fidelity: {g:.3f} s/step ({1 / g:.1f} steps/s), {SBSIM_S_PER_STEP / g:.1f}x sbsim; zone is {g * s['steps_per_s']:,.0f}x the grid"
+        )
+
+
+if __name__ == "__main__":
+    main()
