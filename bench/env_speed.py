@@ -80,9 +80,8 @@ def main() -> None:
     kwargs = {"scenario": args.scenario}
     if args.plan_scale is not None:
         kwargs.update(plan_scale=args.plan_scale, calibrated=False)
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} {platform.python_version()}"
-    )
+    machine = platform.processor() or platform.machine()
+    print(f"machine: {machine}, {platform.python_implementation()} {platform.python_version()}")
     s = single(kwargs, args.episodes)
     print(
         f"single env, zone fidelity: {s['steps_per_s']:,.0f} steps/s (steps only {s['step_only_per_s']:,.0f}); "
@@ -106,7 +105,8 @@ def main() -> None:
             env.step(np.zeros(2, np.float32))
         g = (time.perf_counter() - t) / args.grid_steps
         print(
-            f"grid fidelity: {g:.3f} s/step ({1 / g:.1f} steps/s), {SBSIM_S_PER_STEP / g:.1f}x sbsim; zone is {g * s['steps_per_s']:,.0f}x the grid"
+            f"grid fidelity: {g:.3f} s/step ({1 / g:.1f} steps/s), {SBSIM_S_PER_STEP / g:.1f}x sbsim; "
+            f"zone is {g * s['steps_per_s']:,.0f}x the grid"
         )
 
 

@@ -340,7 +340,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         "--plan-scale",
         type=_number,
         metavar="S",
-        help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and their own fit-zone",
+        help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and a fit-zone",
     )
 
 
