@@ -33,6 +33,7 @@ from sbdata.sim.weather import Weather
 from sbdata.sim.zone_model import ZoneModel, ZoneParams
 
 ThermalModel = GridModel | ZoneModel
+ALL_MODES = np.array([devices.OFF, devices.HEAT, devices.COOL, devices.PASSIVE_COOL])
 
 # Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
 WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
@@ -261,13 +262,25 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
     state.comfort_before = comfort0
     state.zone_sensor = zone_pre
-    damper, valve = devices.vav_settings(state.mode)
+    # Every VAV is in one of four modes, so its settings and discharge are looked up from (B, 4) tables
+    # computed with the same functions (and so the same numbers) as per-zone arrays would be.
+    mode_index = state.mode.astype(np.intp)
+    damper_by_mode, valve_by_mode = devices.vav_settings(ALL_MODES)
+    damper, valve = damper_by_mode[mode_index], valve_by_mode[mode_index]
     state.water_setpoint, state.air_setpoint = water_k, air_k
 
     # Execute: AHU supply air, solve, shuffle, VAV outputs.
     t_rec0 = th.recirculation(state.temp, t_inf0)
     t_mix0, t_sa0 = devices.ahu_supply_air(t_rec0, t_inf0, air_k, hv)
-    discharge = devices.vav_discharge(damper, valve, t_sa0, water_k, hv, ph.vav_discharge_above_water)
+    discharge_by_mode = devices.vav_discharge(
+        np.broadcast_to(damper_by_mode, (batch, 4)),
+        np.broadcast_to(valve_by_mode, (batch, 4)),
+        t_sa0,
+        water_k,
+        hv,
+        ph.vav_discharge_above_water,
+    )
+    discharge = np.take_along_axis(discharge_by_mode, mode_index, axis=1)
     q_zone = devices.vav_heat(damper, discharge, zone_pre, hv)
     solve_q = state.zone_q if ph.heat_lag_one_step else q_zone
     temp, iterations, last_delta = th.advance(state.temp, solve_q, t_inf0, state.shuffle_rngs)

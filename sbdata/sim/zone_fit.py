@@ -151,6 +151,11 @@ def fit(
         k = d.shape[1]
         lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
         coef = nnls(lhs, np.concatenate([target, np.zeros(k)]), maxiter=50 * k)[0] / scale
+        # A node cannot give away more than it has in one step: cap the difference weights at 1 in total,
+        # which keeps A's diagonal >= 0 (no overshoot) as well as its rows <= 1.
+        weights = coef[:-1]
+        if weights.sum() > 1.0:
+            coef[:-1] = weights / weights.sum()
         # A: x_p' = x_p (1 - sum of difference weights) + sum coef * x_other (+ zone means via `mean`).
         diag = 1.0 - coef[: len(others) + len(neighbours) + 1].sum()
         row = {p: diag}

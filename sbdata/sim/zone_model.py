@@ -248,8 +248,9 @@ class ZoneModel:
         """One step: (new nodes, zeros for Jacobi iterations, zeros for the last increment)."""
         p = self.params
         new = csr_times(p.a, np.ascontiguousarray(x.T))  # (n, B)
-        new += (zone_q[:, p.node_zone] * self.heat_gain).T
+        new += self.heat_gain[:, None] * np.ascontiguousarray(zone_q.T)[p.node_zone]
         new += p.e[:, None] * outside_k[None, :]
-        new += p.c[:, None]
+        if p.c.any():
+            new += p.c[:, None]
         zeros = np.zeros(x.shape[0])
         return new.T, zeros, zeros

@@ -1,0 +1,111 @@
+"""The zone fidelity: node map, fitted network invariants, save/load, and closeness to the grid (tiny plan)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sbdata.fit_zone import closed_loop, fit_policies
+from sbdata.scenarios import build, get_scenario
+from sbdata.sim.plan_generator import generate_sb1_plan
+from sbdata.sim.simulator import make_building
+from sbdata.sim.weather import SinusoidWeather
+from sbdata.sim.zone_fit import fit, record
+from sbdata.sim.zone_model import SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
+
+from .conftest import TINY
+
+STEPS = 120
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    sc = get_scenario("sb1-summer", **TINY)
+    grid = build(sc, fidelity="grid")
+    start = sc.start_utc + 4 * 3600  # 04:00: the comfort window opens within the recording
+    data = record(grid, start, 294.0, fit_policies(), STEPS)
+    return sc, grid, start, data, fit(grid, data)
+
+
+def test_every_air_cell_is_in_one_node_of_its_zone():
+    fp = make_building(generate_sb1_plan(scale=0.15), SinusoidWeather(288.0, 293.0)).floorplan
+    nodes, zl = cell_nodes(fp)
+    air = fp.zone_id.ravel() >= 0
+    assert (nodes[air] >= 0).all()
+    assert np.array_equal(zl[nodes[air], 0], fp.zone_id.ravel()[air])
+    assert set(np.unique(zl[:, 1])) <= {0, 1, 2, 3, SHELL_LAYER}
+    # wall nodes hold exterior-wall cells only
+    wall_cells = nodes >= 0
+    wall_cells &= zl[np.maximum(nodes, 0), 1] >= 3
+    assert fp.exterior_wall.ravel()[wall_cells].all()
+
+
+def test_fitted_network_is_stable_and_keeps_equilibrium(fitted):
+    sc, grid, _, _, params = fitted
+    a = params.a.toarray()
+    assert (a >= -1e-12).all(), "couplings are non-negative"
+    assert np.abs(np.linalg.eigvals(a)).max() <= 1.0 + 1e-9
+    # A building at one uniform temperature equal to the outside, with no heat, stays there.
+    model = ZoneModel.from_params(params, grid.floorplan)
+    x = model.initial(290.0, 2)
+    new, _, _ = model.advance(x, np.zeros((2, grid.n_zones)), np.full(2, 290.0))
+    np.testing.assert_allclose(new, 290.0, atol=1e-9)
+    # Heat warms, and only the heated zone's nodes directly.
+    q = np.zeros((1, grid.n_zones))
+    q[0, 5] = 1000.0
+    warm, _, _ = model.advance(model.initial(290.0, 1), q, np.full(1, 290.0))
+    assert (warm >= 290.0 - 1e-9).all() and warm[0, params.node_zone == 5].max() > 290.0
+    assert np.allclose(warm[0, params.node_zone != 5], 290.0)
+
+
+def test_field_maps_onto_nodes_as_cell_means(fitted):
+    _, grid, _, _, params = fitted
+    model = ZoneModel.from_params(params, grid.floorplan)
+    rng = np.random.default_rng(0)
+    field = rng.uniform(285.0, 300.0, grid.floorplan.shape)
+    nodes = model.field_to_nodes(field)[0]
+    for p in (0, len(nodes) // 2, len(nodes) - 1):
+        np.testing.assert_allclose(nodes[p], field.ravel()[model.cell_node == p].mean())
+    # a zone's mean is the cell-weighted mean of its air nodes, as the grid computes it
+    np.testing.assert_allclose(
+        model.zone_means(model.initial(field, 1))[0], grid.thermal.zone_means(field[None])[0], atol=1e-4
+    )
+
+
+def test_save_load_round_trip(fitted, tmp_path):
+    _, grid, _, _, params = fitted
+    params.save(tmp_path / "p.npz")
+    again = ZoneParams.load(tmp_path / "p.npz")
+    m1, m2 = ZoneModel.from_params(params, grid.floorplan), ZoneModel.from_params(again, grid.floorplan)
+    x = m1.initial(294.0, 3)
+    q = np.random.default_rng(1).uniform(-50, 2000, (3, grid.n_zones))
+    np.testing.assert_array_equal(m1.advance(x, q, np.full(3, 289.0))[0], m2.advance(x, q, np.full(3, 289.0))[0])
+    assert again.meta == params.meta
+
+
+def test_params_for_another_plan_are_refused(fitted):
+    _, _, _, _, params = fitted
+    other = make_building(generate_sb1_plan(scale=0.2), SinusoidWeather(288.0, 293.0)).floorplan
+    with pytest.raises(ValueError, match="do not fit this floor plan"):
+        ZoneModel.from_params(params, other)
+
+
+def test_zone_fidelity_tracks_the_grid(fitted):
+    """Closed loop over the recorded window: zone temperatures and costs stay near the grid's.
+
+    A smoke test on a tiny plan fitted to 10 hours: it catches a broken or unstable network, not the
+    fidelity targets, which are measured at full size by `sbdata fit-zone` (docs/validation.md).
+    On this plan strong heating (max-action) is where the network is least accurate.
+    """
+    sc, _, start, data, params = fitted
+    zone = make_building(sc.plan(), sc.weather(), fidelity="zone", zone_params=params)
+    run = closed_loop(zone, start, 294.0, fit_policies(), STEPS)
+    rmse = np.sqrt(((run["zone_temp"] - data.zone_post) ** 2).mean(axis=(0, 2)))
+    assert (rmse < 1.0).all(), rmse
+    np.testing.assert_allclose(run["cost_usd"], data.cost_usd.sum(axis=0), rtol=0.5)
+
+
+def test_fit_rejects_a_horizon_longer_than_the_data(fitted):
+    _, grid, _, data, _ = fitted
+    with pytest.raises(ValueError, match="horizon must be in"):
+        fit(grid, data, horizon=1000)
