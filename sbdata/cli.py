@@ -208,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument("--out", metavar="DIR", help="where to write the network (default: the cache's zone/ folder)")
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
+    from sbdata.datasets.commands import add_parser as add_datasets_parser
+
+    add_datasets_parser(commands)
     return parser
 
 
@@ -396,6 +399,10 @@ def main(argv: list[str] | None = None) -> int:
             status = floor(args)
         elif args.command == "fit-zone":
             status = fit_zone(args)
+        elif args.command == "datasets":
+            from sbdata.datasets.commands import run as run_datasets
+
+            status = run_datasets(args)
         else:  # argparse only accepts known commands
             parser.error(f"unknown command {args.command!r}")
     except BrokenPipeError:  # stdout closed early (e.g. piped into `head`): stop quietly

@@ -1,10 +1,59 @@
 """Behaviour policies: batched maps from observations (and the env clock) to actions in [-1, 1].
 
-Every policy has a stable name (`POLICIES`) and is built by `make_policy(name, bounds, **options)`.
 A policy is called as `policy(obs (B, F), t_utc (B,))` and returns actions (B, 2) in [-1, 1]: index 0
-the supply-water setpoint, index 1 the AHU supply-air heating setpoint, mapped onto `bounds`.
+the supply-water setpoint, index 1 the AHU supply-air heating setpoint, mapped onto `Bounds`. The
+env clock `t_utc` is the documented `info["time_utc"]` of the previous step (the reset time first).
+`make_policy(name, ...)` builds one by its stable name (`POLICIES`).
 """
 
-from sbdata.policies.base import POLICIES, Bounds, Policy, make_policy
+from __future__ import annotations
 
-__all__ = ["POLICIES", "Bounds", "Policy", "make_policy"]
+from sbdata.policies.rules import Bounds, Policy, constant, min_action, schedule, schedule_sbsim
+from sbdata.policies.stochastic import mixture, noisy, random_uniform
+
+POLICIES = {
+    "schedule": "weekdays 06:00-19:00 US/Pacific 350 K water / 292 K air, else 315 K / 285 K",
+    "schedule-sbsim": "the same setpoints with the hours sbsim's notebook policy really uses (06:00-16:59 PDT)",
+    "min-action": "both setpoints at the bottom of their range: action (-1, -1)",
+    "random": "actions uniform in [-1, 1], seeded",
+    "constant": "fixed native setpoints water_k, air_k (K)",
+}
+"""Stable policy names and what they do; `noisy` and `mixture` wrap these (see `make_policy`)."""
+
+
+def make_policy(
+    name: str,
+    bounds: Bounds | None = None,
+    seed: int = 0,
+    utc_offset_h: float = -7.0,
+    water_k: float | None = None,
+    air_k: float | None = None,
+    noise_sigma: float | None = None,
+) -> Policy:
+    """The policy `name`, optionally with Gaussian action noise `noise_sigma` (seeded by `seed`).
+
+    Raises `ValueError` naming the known policies for an unknown name, and for missing or stray options.
+    """
+    bounds = bounds or Bounds()
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}: known policies are {', '.join(POLICIES)}")
+    if (water_k is not None or air_k is not None) and name != "constant":
+        raise ValueError(f"water_k / air_k only apply to policy 'constant', not {name!r}")
+    if name == "schedule":
+        base = schedule(bounds)
+    elif name == "schedule-sbsim":
+        base = schedule_sbsim(bounds, utc_offset_h)
+    elif name == "min-action":
+        base = min_action(bounds)
+    elif name == "random":
+        base = random_uniform(seed)
+    else:
+        if water_k is None or air_k is None:
+            raise ValueError("policy 'constant' needs water_k and air_k (K)")
+        base = constant(bounds, water_k, air_k)
+    if noise_sigma is None:
+        return base
+    return noisy(base, noise_sigma, seed + 1)
+
+
+__all__ = ["POLICIES", "Bounds", "Policy", "make_policy", "mixture", "noisy", "random_uniform"]

@@ -80,20 +80,18 @@ def min_action(bounds: Bounds) -> Policy:
     return policy
 
 
-POLICIES = {
-    "schedule": "weekdays 06:00-19:00 US/Pacific 350 K water / 292 K air, else 315 K / 285 K",
-    "schedule-sbsim": "the same setpoints with the hours sbsim's notebook policy really uses (06:00-16:59 PDT)",
-    "min-action": "both setpoints at the bottom of their range: action (-1, -1)",
-}
+def constant(bounds: Bounds, water_k: float, air_k: float) -> Policy:
+    """The same native setpoints (K) at every step."""
+    action = bounds.to_action(np.array(water_k), np.array(air_k))
+    lo = (bounds.water_k[0], bounds.air_k[0])
+    hi = (bounds.water_k[1], bounds.air_k[1])
+    if not (lo[0] <= water_k <= hi[0] and lo[1] <= air_k <= hi[1]):
+        raise ValueError(
+            f"constant setpoints ({water_k}, {air_k}) K are outside the action bounds "
+            f"water {bounds.water_k} K, air {bounds.air_k} K"
+        )
 
+    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(action, (len(obs), 2)).copy()
 
-def make_policy(name: str, bounds: Bounds | None = None, utc_offset_h: float = -7.0) -> Policy:
-    """The policy `name`; `ValueError` naming the known ones otherwise."""
-    bounds = bounds or Bounds()
-    if name == "schedule":
-        return schedule(bounds)
-    if name == "schedule-sbsim":
-        return schedule_sbsim(bounds, utc_offset_h)
-    if name == "min-action":
-        return min_action(bounds)
-    raise ValueError(f"unknown policy {name!r}: known policies are {', '.join(POLICIES)}")
+    return policy

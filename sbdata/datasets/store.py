@@ -1,0 +1,119 @@
+"""Local datasets: generate (checked against the lock), read back, verify, list and delete."""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sbdata.datasets.generate import INFO_FIELDS, Episodes, dataset_dir, minari_root, rollout, write_minari
+from sbdata.datasets.locks import array_digests, compare, file_digests, lock_path, make_lock, read_lock, write_lock
+from sbdata.datasets.recipes import DatasetError, Recipe, catalogue, get_recipe, parse_id
+
+
+def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, progress: bool = False) -> dict:
+    """Generate and install `recipe`'s dataset; returns a report with the lock and the wall time (s).
+
+    With a lock present (and not `update_lock`), the new arrays must match it before anything is
+    installed, and the installed files afterwards; otherwise the new lock is written next to the recipe.
+    """
+    target = dataset_dir(recipe.id)
+    if target.exists() and not force:
+        raise DatasetError(f"dataset {recipe.id} already exists at {target}: pass --force to replace it")
+    has_lock = lock_path(recipe).exists() and not update_lock
+    lock = read_lock(recipe) if has_lock else None
+    clock = time.perf_counter()
+    episodes = rollout(recipe, progress=progress)
+    rollout_s = time.perf_counter() - clock
+    if lock is not None:
+        problems = compare(lock, array_digests(episodes))
+        if problems:
+            raise DatasetError(f"{recipe.id}: the generated arrays do not match the lock: " + "; ".join(problems))
+    path = write_minari(recipe, episodes, force=force)
+    if lock is not None:
+        problems = compare(lock, lock["arrays"], file_digests(path))
+        if problems:
+            shutil.rmtree(path, ignore_errors=True)
+            raise DatasetError(f"{recipe.id}: the written files do not match the lock: " + "; ".join(problems))
+    else:
+        lock = make_lock(recipe, episodes, path)
+        write_lock(recipe, lock)
+    return {"id": recipe.id, "path": str(path), "rollout_s": rollout_s, "total_s": time.perf_counter() - clock}
+
+
+def read_episodes(dataset_id: str) -> Episodes:
+    """The installed dataset's episodes as arrays (the layout `generate.Episodes` describes)."""
+    import minari
+
+    path = dataset_dir(dataset_id)
+    if not (path / "data" / "metadata.json").exists():
+        raise DatasetError(f"dataset {dataset_id} is not installed under {minari_root()}")
+    ds = minari.load_dataset(dataset_id)
+    eps = list(ds.iterate_episodes())
+    seeds = ds.storage.get_episode_metadata(range(len(eps)))
+    return Episodes(
+        observations=np.stack([e.observations for e in eps]),
+        actions=np.stack([e.actions for e in eps]),
+        rewards=np.stack([e.rewards for e in eps]),
+        terminations=np.stack([e.terminations for e in eps]),
+        truncations=np.stack([e.truncations for e in eps]),
+        infos={k: np.stack([e.infos[k] for e in eps]) for k in INFO_FIELDS},
+        seeds=np.array([int(m["seed"]) for m in seeds]),
+    )
+
+
+def verify(dataset_id: str) -> list[str]:
+    """Recompute the installed dataset's digests and compare them with its lock; the differences."""
+    recipe = get_recipe(dataset_id)
+    lock = read_lock(recipe)
+    try:
+        episodes = read_episodes(dataset_id)
+    except (OSError, KeyError, ValueError) as exc:
+        if isinstance(exc, DatasetError):
+            raise
+        return [f"cannot read the dataset: {exc}"]
+    return compare(lock, array_digests(episodes), file_digests(dataset_dir(dataset_id)))
+
+
+def delete(dataset_id: str) -> Path:
+    """Remove an installed dataset; `DatasetError` if it is not installed."""
+    parse_id(dataset_id)
+    path = dataset_dir(dataset_id)
+    if not path.exists():
+        raise DatasetError(f"dataset {dataset_id} is not installed under {minari_root()}")
+    trash = path.with_name(f".{path.name}.deleting")
+    path.rename(trash)
+    shutil.rmtree(trash)
+    return path
+
+
+def installed() -> list[str]:
+    """Ids of the sbdata datasets installed under the Minari root."""
+    root = minari_root() / "sbdata"
+    if not root.exists():
+        return []
+    return sorted(
+        p.parent.parent.relative_to(minari_root()).as_posix()
+        for p in root.glob("*/*/data/metadata.json")
+        if not p.parent.parent.name.startswith(".")
+    )
+
+
+def listing() -> list[dict]:
+    """Catalogue and local datasets, with their status: installed, missing, or local only."""
+    rows = {}
+    for r in catalogue():
+        locked = lock_path(r).exists()
+        rows[r.id] = {
+            "id": r.id,
+            "episodes": r.episodes,
+            "transitions": r.transitions,
+            "locked": locked,
+            "status": "missing",
+        }
+    for dataset_id in installed():
+        row = rows.setdefault(dataset_id, {"id": dataset_id, "episodes": None, "transitions": None, "locked": False})
+        row["status"] = "installed" if "episodes" in row and row["episodes"] is not None else "local only"
+    return [rows[k] for k in sorted(rows)]
