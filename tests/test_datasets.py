@@ -318,3 +318,16 @@ def test_cli_list_show_delete(generated, capsys):
     with pytest.raises(SystemExit) as e:
         main(["datasets", "delete", ID])
     assert e.value.code == 2
+
+
+def test_datasets_md_is_in_step_with_the_catalogue(monkeypatch):
+    """DATASETS.md's generated table equals what the repository's recipes and locks give."""
+    from sbdata.datasets.docs import render_catalogue, section
+
+    monkeypatch.delenv("SBDATA_CATALOGUE", raising=False)
+    root = Path(__file__).resolve().parents[1]
+    assert section(root / "DATASETS.md") == render_catalogue(), (
+        "DATASETS.md is out of date: run `sbdata datasets catalogue --write DATASETS.md`"
+    )
+    for recipe in sd.catalogue():
+        assert recipe.id in (root / "DATASETS.md").read_text()

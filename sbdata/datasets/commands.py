@@ -53,6 +53,8 @@ def add_parser(commands) -> None:
     dl.add_argument("--force", action="store_true", help="replace an installed copy")
     de = sub.add_parser("delete", help="remove an installed dataset")
     de.add_argument("id")
+    cat = sub.add_parser("catalogue", help="print (or --write into DATASETS.md) the generated catalogue table")
+    cat.add_argument("--write", metavar="DATASETS.md", help="replace the generated section of this file")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -117,5 +119,14 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if cmd == "delete":
         print(f"{args.id}: deleted {delete(args.id)}")
+        return 0
+    if cmd == "catalogue":
+        from sbdata.datasets.docs import render_catalogue, update_file
+
+        if args.write:
+            changed = update_file(args.write)
+            print(f"{args.write}: {'updated' if changed else 'already up to date'}")
+        else:
+            print(render_catalogue())
         return 0
     raise DatasetError(f"unknown datasets action {cmd!r}")
