@@ -47,9 +47,8 @@ def main() -> None:
     n = args.episodes * 288
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
     print(f"{args.episodes} {args.policy} episodes ({n:,} transitions): total {t3 - t0:.1f} s")
-    print(
-        f"  rollout {t1 - t0:.1f} s ({n / (t1 - t0):,.0f} transitions/s), minari write {t2 - t1:.1f} s ({size:.0f} MB), hashing {t3 - t2:.1f} s"
-    )
+    print(f"  rollout {t1 - t0:.1f} s ({n / (t1 - t0):,.0f} transitions/s)")
+    print(f"  minari write {t2 - t1:.1f} s ({size:.0f} MB), hashing {t3 - t2:.1f} s")
 
 
 if __name__ == "__main__":
