@@ -117,9 +117,6 @@ def fit(
     x0 = data.nodes_pre
     q = data.heat_w
     t_out = data.outside_k
-    mean = np.zeros((n, z))
-    mean[np.arange(n), zl[:, 0]] = weight
-    y = x0 @ mean
     change = data.nodes_post[horizon - 1 :] - x0[: len(x0) - horizon + 1]
 
     rows, cols, vals = [], [], []
@@ -132,9 +129,11 @@ def fit(
     for p in range(n):
         zone = zl[p, 0]
         others = [o for o in nodes_of_zone[zone] if o != p]
-        neighbours = adj[zone].indices.tolist()
+        # Heat crosses a shared wall between air near it on both sides: couple to each air node of the
+        # neighbouring zones, not to their means (which their cold outer layers drag down).
+        others += [o for j in adj[zone].indices for o in nodes_of_zone[j] if is_air[o]] if is_air[p] else []
         xp = x0[..., p]
-        columns = [x0[..., o] - xp for o in others] + [y[..., j] - xp for j in neighbours]
+        columns = [x0[..., o] - xp for o in others]
         # Only the outermost node of a zone touches the outside; only air nodes take VAV heat.
         touches_outside = zl[p, 1] == SHELL_LAYER or (zl[p, 1] == outermost[zone])
         columns += [
@@ -157,13 +156,10 @@ def fit(
         if weights.sum() > 1.0:
             coef[:-1] = weights / weights.sum()
         # A: x_p' = x_p (1 - sum of difference weights) + sum coef * x_other (+ zone means via `mean`).
-        diag = 1.0 - coef[: len(others) + len(neighbours) + 1].sum()
+        diag = 1.0 - coef[: len(others) + 1].sum()
         row = {p: diag}
         for o, g in zip(others, coef[: len(others)], strict=True):
             row[o] = row.get(o, 0.0) + g
-        for j, h in zip(neighbours, coef[len(others) : len(others) + len(neighbours)], strict=True):
-            for o in nodes_of_zone[j]:
-                row[o] = row.get(o, 0.0) + h * weight[o]
         for o, v in row.items():
             rows.append(p)
             cols.append(o)

@@ -1,0 +1,147 @@
+"""Buffer and dataset mixes: `schedule:1440,min-action:2880` -> exact transition counts from named datasets.
+
+A source is a dataset id (`sbdata/sb1-summer/schedule-v1`) or a short name resolved in the scenario's
+catalogue (`schedule` -> the newest `sbdata/<scenario>/schedule-v<N>`). Counts are transitions; a
+fraction mix (`schedule:0.5,random:0.5`) needs a total. Transitions are taken as whole episodes in an
+order shuffled by the seed, the last one cut to the exact count (its final observation kept as the
+next observation of its last transition).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from sbdata.datasets import DatasetError, catalogue, read_episodes
+from sbdata.datasets.recipes import parse_id
+
+_ITEM = re.compile(r"^\s*(?P<name>[A-Za-z0-9_/.-]+)\s*:\s*(?P<amount>[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*$")
+
+
+class BufferSpecError(ValueError):
+    """A malformed mix, an unknown source, or more transitions than a source or the buffer holds."""
+
+
+@dataclass(frozen=True)
+class Source:
+    dataset_id: str
+    transitions: int
+
+
+def resolve_source(name: str, scenario: str) -> str:
+    """A full dataset id for `name` (an id, or a short name in `scenario`'s catalogue)."""
+    if name.startswith("sbdata/"):
+        parse_id(name)
+        return name
+    versions = [r for r in catalogue() if r.scenario == scenario and parse_id(r.id)["name"] == name]
+    if not versions:
+        known = sorted({parse_id(r.id)["name"] for r in catalogue() if r.scenario == scenario})
+        raise BufferSpecError(f"no dataset {name!r} for scenario {scenario!r}: known are {', '.join(known) or 'none'}")
+    return max(versions, key=lambda r: r.version).id
+
+
+def parse_mix(spec: str, scenario: str, total: int | None = None) -> list[Source]:
+    """Sources of a mix spec: counts (`a:1440,b:2880`), or fractions of `total` (`a:0.5,b:0.5`).
+
+    "" or "empty" is the empty mix.
+    """
+    spec = spec.strip()
+    if spec in ("", "empty", "none"):
+        return []
+    items = []
+    for part in spec.split(","):
+        m = _ITEM.match(part)
+        if m is None:
+            raise BufferSpecError(f"malformed mix item {part!r}: write name:count or name:fraction, e.g. schedule:1440")
+        items.append((m["name"], m["amount"]))
+    fractions = all("." in a or "e" in a.lower() for _, a in items)
+    sources = []
+    if fractions:
+        if total is None:
+            raise BufferSpecError(f"mix {spec!r} gives fractions: also give the total number of transitions")
+        weights = np.array([float(a) for _, a in items])
+        if (weights < 0).any() or not np.isclose(weights.sum(), 1.0):
+            raise BufferSpecError(f"mix fractions must be >= 0 and sum to 1, got {weights.tolist()}")
+        counts = np.floor(weights * total).astype(int)
+        counts[np.argmax(weights)] += total - counts.sum()
+    else:
+        if any(not a.isdigit() for _, a in items):
+            raise BufferSpecError(f"mix {spec!r} mixes counts and fractions; use one or the other")
+        counts = [int(a) for _, a in items]
+    for (name, _), count in zip(items, counts, strict=True):
+        if count < 0:
+            raise BufferSpecError(f"negative count for {name!r}")
+        sources.append(Source(resolve_source(name, scenario), int(count)))
+    ids = [s.dataset_id for s in sources]
+    if len(set(ids)) != len(ids):
+        raise BufferSpecError(f"mix {spec!r} names a dataset twice")
+    return sources
+
+
+def check_capacity(sources: list[Source], capacity: int) -> None:
+    total = sum(s.transitions for s in sources)
+    if total > capacity:
+        raise BufferSpecError(f"the mix asks for {total:,} transitions but the buffer holds {capacity:,}")
+
+
+@dataclass(frozen=True)
+class Piece:
+    """n transitions of one episode: n + 1 observations, n actions and rewards."""
+
+    dataset_id: str
+    episode_seed: int
+    observations: np.ndarray  # (n+1, F) float32
+    actions: np.ndarray  # (n, 2) float32
+    rewards: np.ndarray  # (n,) float64
+    terminated: bool
+
+    @property
+    def transitions(self) -> int:
+        return len(self.actions)
+
+    def to_d3rlpy(self):
+        """A d3rlpy `Episode` keeping all n transitions (a dummy last action/reward row, see d3rlpy_convert)."""
+        from d3rlpy.dataset import Episode
+
+        obs = self.observations.astype(np.float32)
+        act = self.actions.astype(np.float32)
+        rew = self.rewards.astype(np.float32)[:, None]
+        if self.terminated:
+            return Episode(obs[:-1], act, rew, terminated=True)
+        return Episode(obs, np.vstack([act, np.zeros_like(act[:1])]), np.vstack([rew, np.zeros_like(rew[:1])]), False)
+
+
+def select(sources: list[Source], seed: int) -> list[Piece]:
+    """Exactly each source's count of transitions (see the module docstring), drawn with `seed`."""
+    rng = np.random.default_rng(seed)
+    out: list[Piece] = []
+    for src in sources:
+        if src.transitions == 0:
+            continue
+        try:
+            eps = read_episodes(src.dataset_id)
+        except DatasetError as exc:
+            raise BufferSpecError(f"buffer source {src.dataset_id}: {exc}") from exc
+        steps = eps.actions.shape[1]
+        available = eps.n_episodes * steps
+        if src.transitions > available:
+            raise BufferSpecError(
+                f"buffer source {src.dataset_id} holds {available:,} transitions; {src.transitions:,} were asked for"
+            )
+        order = rng.permutation(eps.n_episodes)
+        full, rest = divmod(src.transitions, steps)
+        picks = [(int(i), steps) for i in order[:full]] + ([(int(order[full]), rest)] if rest else [])
+        for i, n in picks:
+            out.append(
+                Piece(
+                    dataset_id=src.dataset_id,
+                    episode_seed=int(eps.seeds[i]),
+                    observations=eps.observations[i, : n + 1],
+                    actions=eps.actions[i, :n],
+                    rewards=eps.rewards[i, :n],
+                    terminated=bool(eps.terminations[i, n - 1]),
+                )
+            )
+    return out

@@ -1,0 +1,82 @@
+"""`sbdata train sac|cql|iql|td3bc|bc`: the d3rlpy trainers from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from sbdata.train.offline import ALGORITHMS, OfflineTrainConfig, train_offline
+from sbdata.train.online import SACTrainConfig, train_sac
+
+
+def _env_keywords(args: argparse.Namespace) -> dict:
+    env = {}
+    if args.fidelity != "zone":
+        env["fidelity"] = args.fidelity
+    if args.observation != "sbsim":
+        env["observation"] = args.observation
+    if args.reward_weights:
+        env["reward_weights"] = [float(w) for w in args.reward_weights]
+    if args.water_bounds:
+        env["water_bounds_k"] = [float(v) for v in args.water_bounds]
+    return env
+
+
+def add_parser(commands) -> None:
+    tr = commands.add_parser("train", help="train SAC online from a buffer mix, or CQL/IQL/TD3+BC/BC offline")
+    sub = tr.add_subparsers(dest="algorithm", metavar="ALGORITHM", required=True)
+    for name in ("sac", *ALGORITHMS):
+        p = sub.add_parser(name, help=f"train {name.upper()}", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        p.add_argument("--run-dir", required=True, help="run directory (config, metrics.jsonl, checkpoints, summary)")
+        p.add_argument("--scenario", default="sb1-summer")
+        p.add_argument("--fidelity", default="zone", choices=("zone", "grid"))
+        p.add_argument("--observation", default="sbsim", choices=("sbsim", "fourier"))
+        p.add_argument("--reward-weights", nargs=3, metavar=("W_P", "W_E", "W_C"), help="productivity, cost, carbon")
+        p.add_argument("--water-bounds", nargs=2, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K")
+        p.add_argument("--gamma", type=float, default=0.99)
+        p.add_argument(
+            "--env-discount", choices=("coupled", "ignore"), default="coupled" if name == "sac" else "ignore"
+        )
+        p.add_argument("--seed", type=int, default=0)
+        p.add_argument("--batch-size", type=int, default=256)
+        p.add_argument("--eval-every", type=int, default=5 if name == "sac" else 1000)
+        if name == "sac":
+            p.add_argument(
+                "--buffer", default="schedule:1440", help="initial buffer, e.g. schedule:1440,min-action:2880 or empty"
+            )
+            p.add_argument("--iterations", type=int, default=200)
+            p.add_argument("--updates-per-iteration", type=int, default=200)
+            p.add_argument("--checkpoint-every", type=int, default=10)
+        else:
+            p.add_argument("--dataset", default="schedule:0.5,random:0.5", help="dataset mix by fractions or counts")
+            p.add_argument("--total", type=int, default=50_000, help="transitions for a fraction mix")
+            p.add_argument("--updates", type=int, default=10_000)
+
+
+def run(args: argparse.Namespace) -> int:
+    env = _env_keywords(args)
+    common = dict(
+        scenario=args.scenario,
+        env=env,
+        gamma=args.gamma,
+        env_discount=args.env_discount,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        eval_every=args.eval_every,
+    )
+    if args.algorithm == "sac":
+        cfg = SACTrainConfig(
+            buffer=args.buffer,
+            iterations=args.iterations,
+            updates_per_iteration=args.updates_per_iteration,
+            checkpoint_every=args.checkpoint_every,
+            **common,
+        )
+        summary = train_sac(cfg, args.run_dir, progress=True)
+    else:
+        cfg = OfflineTrainConfig(
+            algorithm=args.algorithm, dataset=args.dataset, total_transitions=args.total, updates=args.updates, **common
+        )
+        summary = train_offline(cfg, args.run_dir, progress=True)
+    print(json.dumps(summary, indent=2))
+    return 0

@@ -1,0 +1,158 @@
+"""Offline training with d3rlpy on a dataset mix (`sbdata train cql|iql|td3bc|bc`).
+
+The dataset is a mix spec over the scenario's datasets, by counts (`schedule:20000,random:20000`) or
+by fractions of `total_transitions` (`schedule:0.5,random:0.5`), drawn as in `sbdata.train.buffers`.
+Training runs `updates` gradient steps of `batch_size`; every `eval_every` updates the deterministic
+policy runs the scenario's evaluation day with the same protocol as online SAC.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sbdata.train.buffers import parse_mix, select
+from sbdata.train.common import (
+    RunDir,
+    TrainingError,
+    asdict_json,
+    converged,
+    eval_config,
+    eval_record,
+    evaluate_actor,
+    mean_losses,
+    measure_floor,
+    quiet_d3rlpy,
+    set_threads,
+)
+
+ALGORITHMS = ("cql", "iql", "td3bc", "bc")
+
+
+@dataclass(frozen=True)
+class OfflineTrainConfig:
+    """Offline training; learning rates and algorithm constants are d3rlpy's documented defaults."""
+
+    algorithm: str = "cql"
+    scenario: str = "sb1-summer"
+    env: dict = field(default_factory=dict)
+    dataset: str = "schedule:0.5,random:0.5"
+    total_transitions: int | None = 50_000
+    updates: int = 10_000
+    batch_size: int = 256
+    hidden_units: tuple[int, ...] = (256, 256)
+    gamma: float = 0.99
+    env_discount: str = "ignore"
+    eval_every: int = 1_000
+    converged_last_k: int = 3
+    seed: int = 0
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise TrainingError(f"unknown offline algorithm {self.algorithm!r}: choose from {', '.join(ALGORITHMS)}")
+        if self.env_discount not in ("coupled", "ignore"):
+            raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {self.env_discount!r}")
+        for name in ("updates", "batch_size", "eval_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
+
+    @property
+    def effective_gamma(self) -> float:
+        return self.gamma * (0.9 if self.env_discount == "coupled" else 1.0)
+
+
+def build_algo(cfg: OfflineTrainConfig):
+    import d3rlpy
+    from d3rlpy.models.encoders import VectorEncoderFactory
+    from d3rlpy.preprocessing import StandardObservationScaler
+
+    enc = VectorEncoderFactory(hidden_units=list(cfg.hidden_units))
+    common = dict(
+        batch_size=cfg.batch_size,
+        gamma=cfg.effective_gamma,
+        actor_encoder_factory=enc,
+        critic_encoder_factory=enc,
+        observation_scaler=StandardObservationScaler(),
+    )
+    if cfg.algorithm == "cql":
+        return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device="cpu")
+    if cfg.algorithm == "iql":
+        return d3rlpy.algos.IQLConfig(**common, value_encoder_factory=enc).create(device="cpu")
+    if cfg.algorithm == "td3bc":
+        return d3rlpy.algos.TD3PlusBCConfig(**common).create(device="cpu")
+    return d3rlpy.algos.BCConfig(
+        batch_size=cfg.batch_size, encoder_factory=enc, observation_scaler=StandardObservationScaler()
+    ).create(device="cpu")
+
+
+def dataset_buffer(cfg: OfflineTrainConfig):
+    """An infinite d3rlpy buffer with exactly the mix's transitions, and the counts per source."""
+    from d3rlpy.dataset import InfiniteBuffer, ReplayBuffer
+
+    sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
+    if not sources or sum(s.transitions for s in sources) == 0:
+        raise TrainingError("offline training needs a non-empty dataset mix")
+    pieces = select(sources, cfg.seed)
+    buffer = ReplayBuffer(InfiniteBuffer(), episodes=[p.to_d3rlpy() for p in pieces])
+    return buffer, {s.dataset_id: s.transitions for s in sources}
+
+
+def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
+    """Train in `run_dir`; returns the summary (also written to summary.json)."""
+    import d3rlpy
+
+    quiet_d3rlpy()
+    set_threads(cfg.torch_threads)
+    run = RunDir(run_dir, {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma})
+    env_cfg = eval_config(cfg.scenario, cfg.env)
+    scenario = env_cfg.resolve()
+    buffer, counts = dataset_buffer(cfg)
+    d3rlpy.seed(cfg.seed)
+    algo = build_algo(cfg)
+    from d3rlpy.algos.utility import build_scalers_with_transition_picker
+
+    build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
+    algo.build_with_dataset(buffer)
+    reference = measure_floor(env_cfg, scenario.evaluation_seed)
+    run.keep_metrics(-1)
+    run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})
+    losses: list[dict] = []
+    t0 = time.perf_counter()
+    for step in range(1, cfg.updates + 1):
+        losses.append(algo.update(buffer.sample_transition_batch(cfg.batch_size)))
+        if step % cfg.eval_every == 0 or step == cfg.updates:
+            t1 = time.perf_counter()
+            day = evaluate_actor(env_cfg, algo.predict, scenario.evaluation_seed)
+            record = {
+                "iteration": step,
+                "grad_steps": step,
+                "update_s": t1 - t0,
+                "eval_s": time.perf_counter() - t1,
+                "eval": eval_record(day, reference),
+                **mean_losses(losses),
+            }
+            run.log(record)
+            losses = []
+            t0 = time.perf_counter()
+            if progress:
+                print(f"{cfg.algorithm} update {step}/{cfg.updates}: eval cost ${day.total_cost_usd:.2f}")
+    algo.save(str(run.path / "final.d3"))
+    evals = [m["eval"] for m in run.metrics() if "eval" in m]
+    summary = {
+        "algorithm": cfg.algorithm,
+        "scenario": cfg.scenario,
+        "dataset": counts,
+        "effective_gamma": cfg.effective_gamma,
+        "updates": cfg.updates,
+        "seed": cfg.seed,
+        "floor_usd": reference["floor"]["total_cost_usd"],
+        "schedule_usd": reference["schedule"]["total_cost_usd"],
+        "converged": converged(evals, cfg.converged_last_k),
+        "best": min(evals, key=lambda e: e["total_cost_usd"]),
+        "last": evals[-1],
+    }
+    run.write_summary(summary)
+    return summary

@@ -1,0 +1,256 @@
+"""Online SAC with d3rlpy from a chosen initial-buffer mix (`sbdata train sac`).
+
+An *iteration* collects one episode (288 steps) with the stochastic policy, appends it to a FIFO
+replay buffer, then runs `updates_per_iteration` gradient updates of `batch_size`. Before the first
+iteration the buffer holds exactly the transitions of the `buffer` mix (`sbdata.train.buffers`).
+The discount is explicit: `env_discount="coupled"` trains with gamma x 0.9 (what sbsim's TF-Agents
+setup does), `"ignore"` with gamma alone. Every `eval_every` iterations the deterministic policy runs
+the scenario's evaluation day. A checkpoint (networks, optimisers, buffer and every random state) is
+written every `checkpoint_every` iterations; a rerun in the same directory resumes from it and ends
+where an uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import pickle
+import random
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sbdata.env import ENV_DISCOUNT, SB1Env
+from sbdata.train.buffers import check_capacity, parse_mix, select
+from sbdata.train.common import (
+    RunDir,
+    TrainingError,
+    asdict_json,
+    converged,
+    eval_config,
+    eval_record,
+    evaluate_actor,
+    mean_losses,
+    measure_floor,
+    quiet_d3rlpy,
+    set_threads,
+)
+
+
+@dataclass(frozen=True)
+class SACTrainConfig:
+    """Online SAC; the defaults are the paper's. Learning rates for actor, critic and temperature."""
+
+    scenario: str = "sb1-summer"
+    env: dict = field(default_factory=dict)  # extra env keywords (fidelity, observation, reward_weights, bounds)
+    buffer: str = "schedule:1440"  # initial-buffer mix, or "empty"
+    iterations: int = 200
+    collect_steps: int = 288
+    updates_per_iteration: int = 200
+    batch_size: int = 256
+    buffer_capacity: int = 50_000
+    learning_rate: float = 3e-4
+    tau: float = 0.005
+    hidden_units: tuple[int, ...] = (256, 256)
+    gamma: float = 0.99
+    env_discount: str = "coupled"  # "coupled": gamma * 0.9 as sbsim + TF-Agents; "ignore": gamma alone
+    initial_temperature: float = 1.0
+    eval_every: int = 5
+    converged_last_k: int = 5
+    checkpoint_every: int = 10
+    seed: int = 0
+    torch_threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.env_discount not in ("coupled", "ignore"):
+            raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {self.env_discount!r}")
+        for name in ("iterations", "collect_steps", "batch_size", "buffer_capacity", "eval_every", "checkpoint_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise TrainingError(f"gamma must be in (0, 1], got {self.gamma}")
+        if self.learning_rate <= 0 or not 0 < self.tau <= 1:
+            raise TrainingError("learning_rate must be > 0 and tau in (0, 1]")
+
+    @property
+    def effective_gamma(self) -> float:
+        """The discount in the TD target."""
+        return self.gamma * (ENV_DISCOUNT if self.env_discount == "coupled" else 1.0)
+
+
+def _build_sac(cfg: SACTrainConfig, env):
+    import d3rlpy
+    from d3rlpy.models.encoders import VectorEncoderFactory
+
+    enc = VectorEncoderFactory(hidden_units=list(cfg.hidden_units))
+    sac = d3rlpy.algos.SACConfig(
+        batch_size=cfg.batch_size,
+        gamma=cfg.effective_gamma,
+        tau=cfg.tau,
+        actor_learning_rate=cfg.learning_rate,
+        critic_learning_rate=cfg.learning_rate,
+        temp_learning_rate=cfg.learning_rate,
+        initial_temperature=cfg.initial_temperature,
+        n_critics=2,
+        actor_encoder_factory=enc,
+        critic_encoder_factory=enc,
+    ).create(device="cpu")
+    sac.build_with_env(env)
+    return sac
+
+
+def initial_buffer(cfg: SACTrainConfig, env):
+    """The FIFO buffer holding exactly the mix's transitions, and the per-source counts."""
+    from d3rlpy.dataset import FIFOBuffer, ReplayBuffer
+
+    sources = parse_mix(cfg.buffer, cfg.scenario)
+    check_capacity(sources, cfg.buffer_capacity)
+    pieces = select(sources, cfg.seed)
+    buffer = ReplayBuffer(FIFOBuffer(cfg.buffer_capacity), env=env)
+    for p in pieces:
+        buffer.append_episode(p.to_d3rlpy())
+    counts = {s.dataset_id: s.transitions for s in sources}
+    return buffer, counts
+
+
+def collect_episode(env: SB1Env, sac, seed: int, steps: int):
+    """One episode with the stochastic policy: a d3rlpy Episode of `steps` transitions and its return."""
+    from d3rlpy.dataset import Episode
+
+    obs, _ = env.reset(seed=seed)
+    observations, actions, rewards = [obs], [], []
+    for _ in range(steps):
+        a = np.asarray(sac.sample_action(obs[None]), np.float32)[0]
+        obs, r, terminated, truncated, _ = env.step(a)
+        observations.append(obs)
+        actions.append(a)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+    o = np.asarray(observations, np.float32)
+    a = np.asarray(actions, np.float32)
+    r = np.asarray(rewards, np.float32)[:, None]
+    ep = Episode(o, np.vstack([a, np.zeros_like(a[:1])]), np.vstack([r, np.zeros_like(r[:1])]), terminated=False)
+    return ep, float(r.sum())
+
+
+def _save_checkpoint(path: Path, iteration: int, sac, buffer, rng: np.random.Generator) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.mkdir(parents=True, exist_ok=True)
+    sac.save_model(str(tmp / "model.pt"))
+    episodes = [(e.observations, e.actions, e.rewards, e.terminated) for e in buffer.episodes]
+    state = {
+        "iteration": iteration,
+        "grad_step": sac.grad_step,
+        "episodes": episodes,
+        "rng": rng.bit_generator.state,
+        "np_random": np.random.get_state(),  # noqa: NPY002 - d3rlpy samples batches from the global RNG
+        "random": random.getstate(),
+        "torch": __import__("torch").get_rng_state(),
+    }
+    with (tmp / "state.pkl").open("wb") as f:
+        pickle.dump(state, f)
+    if path.exists():
+        import shutil
+
+        shutil.rmtree(path)
+    tmp.rename(path)
+
+
+def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
+    import torch
+    from d3rlpy.dataset import Episode, FIFOBuffer, ReplayBuffer
+
+    sac.load_model(str(path / "model.pt"))
+    with (path / "state.pkl").open("rb") as f:
+        state = pickle.load(f)  # noqa: S301 - written by this trainer in this run directory
+    buffer = ReplayBuffer(FIFOBuffer(cfg.buffer_capacity), env=env)
+    for o, a, r, t in state["episodes"]:
+        buffer.append_episode(Episode(o, a, r, terminated=t))
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state["rng"]
+    np.random.set_state(state["np_random"])  # noqa: NPY002 - see _save_checkpoint
+    random.setstate(state["random"])
+    torch.set_rng_state(state["torch"])
+    sac._grad_step = state["grad_step"]
+    return state["iteration"], buffer, rng
+
+
+def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
+    """Train (or resume) SAC in `run_dir`; returns the summary (also written to summary.json)."""
+    import d3rlpy
+
+    quiet_d3rlpy()
+    set_threads(cfg.torch_threads)
+    config = {"algorithm": "sac", **asdict_json(cfg), "effective_gamma": cfg.effective_gamma}
+    run = RunDir(run_dir, config)
+    env_cfg = eval_config(cfg.scenario, cfg.env)
+    scenario = env_cfg.resolve()
+    env = SB1Env(scenario=cfg.scenario, **cfg.env)
+    d3rlpy.seed(cfg.seed)
+    sac = _build_sac(cfg, env)
+    buffer, counts = initial_buffer(cfg, env)
+    reference_path = run.path / "reference.json"
+    if reference_path.exists():
+        import json
+
+        reference = json.loads(reference_path.read_text())
+    else:
+        import json
+
+        reference = measure_floor(env_cfg, scenario.evaluation_seed)
+        reference_path.write_text(json.dumps(reference, indent=2) + "\n")
+    rng = np.random.default_rng(cfg.seed)
+    start = 0
+    if run.checkpoint.exists():
+        start, buffer, rng = _load_checkpoint(run.checkpoint, sac, env, cfg)
+        run.keep_metrics(start)
+    else:
+        run.keep_metrics(0)
+        run.log({"iteration": 0, "buffer_transitions": buffer.transition_count, "initial_buffer": counts})
+    for it in range(start + 1, cfg.iterations + 1):
+        t0 = time.perf_counter()
+        episode, ret = collect_episode(env, sac, int(rng.integers(2**31 - 1)), cfg.collect_steps)
+        buffer.append_episode(episode)
+        t1 = time.perf_counter()
+        losses = [sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)]
+        t2 = time.perf_counter()
+        record = {
+            "iteration": it,
+            "env_steps": it * cfg.collect_steps,
+            "grad_steps": sac.grad_step,
+            "buffer_transitions": buffer.transition_count,
+            "collect_return": ret,
+            "collect_s": t1 - t0,
+            "update_s": t2 - t1,
+            **mean_losses(losses),
+        }
+        if it % cfg.eval_every == 0 or it == cfg.iterations:
+            day = evaluate_actor(env_cfg, sac.predict, scenario.evaluation_seed)
+            record["eval"] = eval_record(day, reference)
+        record["eval_s"] = time.perf_counter() - t2
+        run.log(record)
+        if it % cfg.checkpoint_every == 0 or it == cfg.iterations:
+            _save_checkpoint(run.checkpoint, it, sac, buffer, rng)
+        if progress:
+            e = record.get("eval")
+            print(f"iteration {it}/{cfg.iterations}" + (f": eval cost ${e['total_cost_usd']:.2f}" if e else ""))
+    sac.save(str(run.path / "final.d3"))
+    evals = [m["eval"] for m in run.metrics() if "eval" in m]
+    summary = {
+        "algorithm": "sac",
+        "scenario": cfg.scenario,
+        "buffer": cfg.buffer,
+        "initial_buffer": counts,
+        "effective_gamma": cfg.effective_gamma,
+        "iterations": cfg.iterations,
+        "seed": cfg.seed,
+        "floor_usd": reference["floor"]["total_cost_usd"],
+        "schedule_usd": reference["schedule"]["total_cost_usd"],
+        "converged": converged(evals, cfg.converged_last_k),
+        "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
+        "last": evals[-1] if evals else None,
+    }
+    run.write_summary(summary)
+    return summary

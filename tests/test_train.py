@@ -1,0 +1,192 @@
+"""d3rlpy trainers at tiny budgets: buffer mixes, the iteration schedule, seeds, resume, discount, reloads."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import sbdata.datasets as sd
+from sbdata.env import SB1Env
+from sbdata.train import online
+from sbdata.train.buffers import BufferSpecError, parse_mix, select
+from sbdata.train.common import TrainingError
+from sbdata.train.offline import OfflineTrainConfig, train_offline
+from sbdata.train.online import SACTrainConfig, initial_buffer, train_sac
+
+from .test_datasets import write_recipe
+
+TINY_ENV = {"plan_scale": 0.15, "calibrated": False}
+
+
+@pytest.fixture(scope="module")
+def datasets(tiny_env, tmp_path_factory):
+    """Tiny schedule and min-action datasets (3 episodes each) in a private catalogue and Minari root."""
+    import os
+
+    catalogue, root = tmp_path_factory.mktemp("catalogue"), tmp_path_factory.mktemp("minari")
+    old = {k: os.environ.get(k) for k in ("SBDATA_CATALOGUE", "MINARI_DATASETS_PATH")}
+    os.environ["SBDATA_CATALOGUE"], os.environ["MINARI_DATASETS_PATH"] = str(catalogue), str(root)
+    for policy in ("schedule", "min-action"):
+        write_recipe(catalogue, f"sbdata/sb1-summer/{policy}-v1", policy=policy)
+        sd.generate(sd.get_recipe(f"sbdata/sb1-summer/{policy}-v1"))
+    yield
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+def sac_config(**kw) -> SACTrainConfig:
+    base = dict(
+        env=TINY_ENV,
+        buffer="schedule:300,min-action:200",
+        iterations=2,
+        updates_per_iteration=3,
+        batch_size=32,
+        hidden_units=(16, 16),
+        eval_every=1,
+        checkpoint_every=1,
+        converged_last_k=2,
+    )
+    return SACTrainConfig(**{**base, **kw})
+
+
+def strip_times(metrics: list[dict]) -> list[dict]:
+    return [{k: v for k, v in m.items() if not k.endswith("_s")} for m in metrics]
+
+
+def test_paper_defaults():
+    cfg = SACTrainConfig()
+    assert (cfg.collect_steps, cfg.updates_per_iteration, cfg.batch_size, cfg.buffer_capacity) == (
+        288,
+        200,
+        256,
+        50_000,
+    )
+    assert (cfg.learning_rate, cfg.tau, cfg.hidden_units, cfg.gamma) == (3e-4, 0.005, (256, 256), 0.99)
+    assert cfg.effective_gamma == pytest.approx(0.891)
+    assert SACTrainConfig(env_discount="ignore").effective_gamma == 0.99
+
+
+def test_buffer_holds_exactly_the_requested_counts(datasets):
+    env = SB1Env(**TINY_ENV)
+    cfg = sac_config(buffer="schedule:300,min-action:200")
+    buffer, counts = initial_buffer(cfg, env)
+    assert counts == {"sbdata/sb1-summer/schedule-v1": 300, "sbdata/sb1-summer/min-action-v1": 200}
+    assert buffer.transition_count == 500
+    pieces = select(parse_mix(cfg.buffer, "sb1-summer"), cfg.seed)
+    per = {}
+    for p in pieces:
+        per[p.dataset_id] = per.get(p.dataset_id, 0) + p.transitions
+    assert per == counts
+    assert [p.transitions for p in pieces] == [288, 12, 200]
+    empty, none = initial_buffer(sac_config(buffer="empty"), env)
+    assert empty.transition_count == 0 and none == {}
+
+
+def test_iteration_schedule_seed_and_discount(datasets, tmp_path):
+    summary = train_sac(sac_config(), tmp_path / "a")
+    metrics = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert metrics[0]["buffer_transitions"] == 500
+    assert [m["env_steps"] for m in metrics[1:]] == [288, 576]
+    assert [m["grad_steps"] for m in metrics[1:]] == [3, 6]
+    # d3rlpy's online writer keeps all 288 transitions of a collected episode here (dummy last action row)
+    assert [m["buffer_transitions"] for m in metrics[1:]] == [788, 1076]
+    assert summary["effective_gamma"] == pytest.approx(0.891)
+    import d3rlpy
+
+    model = d3rlpy.load_learnable(str(tmp_path / "a" / "final.d3"), device="cpu")
+    assert model.config.gamma == pytest.approx(0.891)
+    assert summary["converged"]["last_k"] == 2
+    e = summary["last"]
+    assert e["total_cost_usd"] == pytest.approx(e["electricity_cost_usd"] + e["gas_cost_usd"])
+    assert e["gap_to_floor_usd"] == pytest.approx(e["total_cost_usd"] - summary["floor_usd"])
+    again = train_sac(sac_config(), tmp_path / "b")
+    assert strip_times([json.loads(x) for x in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()]) == (
+        strip_times(metrics)
+    )
+    assert again["converged"] == summary["converged"]
+    other = train_sac(sac_config(seed=1), tmp_path / "c")
+    assert other["last"]["episode_return"] != summary["last"]["episode_return"] or other != summary
+    ignore = train_sac(sac_config(env_discount="ignore", iterations=1), tmp_path / "d")
+    assert ignore["effective_gamma"] == 0.99
+
+
+def test_resume_equals_an_uninterrupted_run(datasets, tmp_path, monkeypatch):
+    cfg = sac_config(iterations=3)
+    full = train_sac(cfg, tmp_path / "full")
+    real = online.collect_episode
+    calls = {"n": 0}
+
+    def dies_on_third(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt("power cut")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(online, "collect_episode", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        train_sac(cfg, tmp_path / "resumed")
+    monkeypatch.setattr(online, "collect_episode", real)
+    resumed = train_sac(cfg, tmp_path / "resumed")
+    read = lambda d: strip_times([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()])  # noqa: E731
+    assert read(tmp_path / "resumed") == read(tmp_path / "full")
+    assert resumed["converged"] == full["converged"]
+
+
+def test_run_directory_of_another_config_is_refused(datasets, tmp_path):
+    train_sac(sac_config(iterations=1), tmp_path / "r")
+    with pytest.raises(TrainingError, match="another config .*buffer"):
+        train_sac(sac_config(iterations=1, buffer="schedule:100"), tmp_path / "r")
+
+
+@pytest.mark.parametrize(
+    ("buffer", "error", "message"),
+    [
+        ("warp:100", BufferSpecError, "no dataset 'warp'"),
+        ("schedule:900", BufferSpecError, "holds 864 transitions; 900 were asked for"),
+        ("schedule:600,min-action:600", BufferSpecError, "buffer holds 1,000"),
+        ("schedule=100", BufferSpecError, "malformed mix item"),
+    ],
+)
+def test_bad_buffer_specs_fail_before_training(datasets, tmp_path, buffer, error, message):
+    with pytest.raises(error, match=message):
+        train_sac(sac_config(buffer=buffer, buffer_capacity=1000), tmp_path / "x")
+    assert not (tmp_path / "x" / "metrics.jsonl").exists()
+
+
+def test_bad_hyperparameters_are_named():
+    with pytest.raises(TrainingError, match="env_discount"):
+        SACTrainConfig(env_discount="maybe")
+    with pytest.raises(TrainingError, match="iterations must be"):
+        SACTrainConfig(iterations=0)
+    with pytest.raises(TrainingError, match="unknown offline algorithm 'ppo'"):
+        OfflineTrainConfig(algorithm="ppo")
+    with pytest.raises(TypeError):
+        SACTrainConfig(learning_rat=1e-3)
+
+
+@pytest.mark.parametrize("algorithm", ["cql", "iql", "td3bc", "bc"])
+def test_offline_algorithms_train_evaluate_and_reload(datasets, tmp_path, algorithm):
+    import d3rlpy
+
+    cfg = OfflineTrainConfig(
+        algorithm=algorithm,
+        env=TINY_ENV,
+        dataset="schedule:0.5,min-action:0.5",
+        total_transitions=600,
+        updates=4,
+        eval_every=2,
+        batch_size=32,
+        hidden_units=(16, 16),
+    )
+    summary = train_offline(cfg, tmp_path / algorithm)
+    assert summary["dataset"] == {"sbdata/sb1-summer/schedule-v1": 300, "sbdata/sb1-summer/min-action-v1": 300}
+    assert summary["converged"]["last_k"] == 2
+    model = d3rlpy.load_learnable(str(tmp_path / algorithm / "final.d3"), device="cpu")
+    obs = SB1Env(**TINY_ENV).reset(seed=0)[0][None]
+    assert model.predict(obs).shape == (1, 2)
+    again = train_offline(cfg, tmp_path / f"{algorithm}-again")
+    assert again["last"] == summary["last"]
