@@ -205,7 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument(
         "scenarios", nargs="+", metavar="SCENARIO", help="scenarios sharing one plan (e.g. sb1-summer sb1-winter)"
     )
-    fz.add_argument("--out", metavar="DIR", help="where to write the network (default: the cache's zone/ folder)")
+    fz.add_argument(
+        "--out", metavar="DIR", help="where to write zone/ and reset/ (default: the cache, ~/.cache/sbdata)"
+    )
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     from sbdata.datasets.commands import add_parser as add_datasets_parser
@@ -384,7 +386,7 @@ def fit_zone(args: argparse.Namespace) -> int:
     from sbdata.scenarios import cache_dir, get_scenario
 
     scenarios = [get_scenario(name, calibrated=False if args.uncalibrated else True) for name in args.scenarios]
-    out = Path(args.out) if args.out else cache_dir() / "zone"
+    out = Path(args.out) if args.out else cache_dir()
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))
     return 0

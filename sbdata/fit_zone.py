@@ -2,11 +2,12 @@
 
 For every scenario given (they must share one plan and physics) the grid fidelity runs one day from
 the scenario's reset field and one from a uniform 294 K start under four policies side by side
-(schedule, min-action, max-action, and random setpoints held for an hour). The zone network is fitted
-to all of those trajectories (`sbdata.sim.zone_fit.fit`), then each day is re-run at zone fidelity in
-closed loop with the same policies, and compared with the grid: zone-temperature RMSE, daily cost
-and CO2. Writes `<plan_key>.npz` (the network), one `reset/<reset_key>.npz` per calibrated scenario
-(its reset field as node temperatures) and `fit-report.json`.
+(schedule, min-action, max-action, and random setpoints held for an hour). Each scenario's zone
+network is fitted to its reset-field day (`sbdata.sim.zone_fit.fit`); then both days are re-run at
+zone fidelity in closed loop with the same policies and compared with the grid (the 294 K day as a
+held-out check): zone-temperature RMSE, daily cost and CO2. Writes one network per scenario,
+`zone/<plan_key>-<scenario>.npz`, the report `zone/<plan_key>-report.json` and one
+`reset/<reset_key>.npz` per calibrated scenario (its reset field as node temperatures).
 """
 
 from __future__ import annotations
@@ -60,71 +61,78 @@ def closed_loop(
     return {"zone_temp": np.stack(zones), "cost_usd": cost, "co2_kg": co2}
 
 
+def network_name(scenario: Scenario) -> str:
+    """File stem of a scenario's zone network: its plan and physics, and the scenario it was fitted on."""
+    return f"{scenario.plan_key()}-{scenario.name}"
+
+
+def _recorded_day(sc: Scenario, grid, label: str, initial, work_dir: Path | None, progress: bool) -> Trajectory:
+    saved = None if work_dir is None else work_dir / f"grid-{sc.name}-{sc.reset_key()}-{label}.npz"
+    if saved is not None and saved.exists():
+        with np.load(saved) as d:
+            return Trajectory(**{f: d[f] for f in Trajectory.fields()})
+    traj = record(grid, sc.start_utc, initial, fit_policies(), sc.n_steps, progress=progress)
+    if saved is not None:
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(saved, **{f: getattr(traj, f) for f in Trajectory.fields()})
+    return traj
+
+
 def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = None, progress: bool = True) -> dict:
     """Record, fit, check and write (see the module docstring); returns the report.
 
-    work_dir: keeps each recorded grid day as `.npz` and reuses it when present, so a refit does not
-    rerun the grid.
+    Each scenario gets its own network, fitted on the day that starts from its reset field (the
+    uncalibrated variant: from 294 K). A calibrated scenario's 294 K day is recorded too and reported
+    as a held-out check. work_dir keeps each recorded grid day and reuses it, so a refit does not rerun
+    the grid.
     """
     if len({s.plan_key() for s in scenarios}) != 1:
         raise ValueError("fit-zone scenarios must share one plan and physics")
     clock = time.perf_counter()
-    grid = build_building(scenarios[0], fidelity="grid")
-    policies = fit_policies()
-    days = []
+    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
+    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
+    report = {"plan_key": scenarios[0].plan_key(), "networks": {}, "days": []}
     for sc in scenarios:
-        starts = [("reset-field", grid_reset_field(sc, progress=progress))] if sc.calibrated else []
-        starts.append(("uniform-294K", UNIFORM_START_K))
-        scenario_grid = build_building(sc, fidelity="grid")
-        for label, initial in starts:
-            saved = None if work_dir is None else work_dir / f"grid-{sc.name}-{sc.reset_key()}-{label}.npz"
-            if saved is not None and saved.exists():
-                with np.load(saved) as d:
-                    traj = Trajectory(**{f: d[f] for f in Trajectory.fields()})
-            else:
-                traj = record(scenario_grid, sc.start_utc, initial, policies, sc.n_steps, progress=progress)
-                if saved is not None:
-                    saved.parent.mkdir(parents=True, exist_ok=True)
-                    np.savez(saved, **{f: getattr(traj, f) for f in Trajectory.fields()})
-            days.append((sc, label, initial, traj))
-    params = fit(grid, Trajectory.concat([d[3] for d in days]), meta={"plan_key": scenarios[0].plan_key()})
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "reset").mkdir(exist_ok=True)
-    params.save(out_dir / f"{scenarios[0].plan_key()}.npz")
-    model = ZoneModel.from_params(params, grid.floorplan)
-    report = {"plan_key": scenarios[0].plan_key(), "nodes": params.n_nodes, "days": []}
-    for sc, label, initial, traj in days:
-        if label == "reset-field":
-            nodes = model.field_to_nodes(initial)[0]
-            np.savez_compressed(out_dir / "reset" / f"{sc.reset_key()}.npz", nodes=nodes)
-        zone_building = build_building_with(sc, params)
-        init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
-        zone_run = closed_loop(zone_building, sc.start_utc, init, policies, sc.n_steps)
-        grid_run = {
-            "zone_temp": traj.zone_post,
-            "cost_usd": traj.cost_usd.sum(axis=0),
-            "co2_kg": traj.co2_kg.sum(axis=0),
-        }
-        err = zone_run["zone_temp"] - grid_run["zone_temp"]
-        for i, name in enumerate(POLICY_NAMES):
-            report["days"].append(
-                {
-                    "scenario": sc.name,
-                    "start": label,
-                    "policy": name,
-                    "zone_temp_rmse_k": float(np.sqrt((err[:, i] ** 2).mean())),
-                    "zone_temp_max_abs_k": float(np.abs(err[:, i]).max()),
-                    "grid_cost_usd": float(grid_run["cost_usd"][i]),
-                    "zone_cost_usd": float(zone_run["cost_usd"][i]),
-                    "cost_rel_err": float(zone_run["cost_usd"][i] / grid_run["cost_usd"][i] - 1.0),
-                    "grid_co2_kg": float(grid_run["co2_kg"][i]),
-                    "zone_co2_kg": float(zone_run["co2_kg"][i]),
-                    "co2_rel_err": float(zone_run["co2_kg"][i] / grid_run["co2_kg"][i] - 1.0),
-                }
+        grid = build_building(sc, fidelity="grid")
+        fit_start = ("reset-field", grid_reset_field(sc, progress=progress)) if sc.calibrated else None
+        starts = ([fit_start] if fit_start else []) + [("uniform-294K", UNIFORM_START_K)]
+        days = [
+            (label, initial, _recorded_day(sc, grid, label, initial, work_dir, progress)) for label, initial in starts
+        ]
+        params = fit(grid, days[0][2], meta={"plan_key": sc.plan_key(), "fitted_on": f"{sc.name}/{days[0][0]}"})
+        name = network_name(sc)
+        params.save(out_dir / "zone" / f"{name}.npz")
+        report["networks"][sc.name] = {"file": f"zone/{name}.npz", "nodes": params.n_nodes, "fitted_on": days[0][0]}
+        model = ZoneModel.from_params(params, grid.floorplan)
+        if fit_start:
+            np.savez_compressed(
+                out_dir / "reset" / f"{sc.reset_key()}.npz", nodes=model.field_to_nodes(fit_start[1])[0]
             )
+        zone_building = build_building_with(sc, params)
+        for i, (label, initial, traj) in enumerate(days):
+            init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
+            zone_run = closed_loop(zone_building, sc.start_utc, init, fit_policies(), sc.n_steps)
+            err = zone_run["zone_temp"] - traj.zone_post
+            grid_cost, grid_co2 = traj.cost_usd.sum(axis=0), traj.co2_kg.sum(axis=0)
+            for b, policy in enumerate(POLICY_NAMES):
+                report["days"].append(
+                    {
+                        "scenario": sc.name,
+                        "start": label,
+                        "used_in_fit": i == 0,
+                        "policy": policy,
+                        "zone_temp_rmse_k": float(np.sqrt((err[:, b] ** 2).mean())),
+                        "zone_temp_max_abs_k": float(np.abs(err[:, b]).max()),
+                        "grid_cost_usd": float(grid_cost[b]),
+                        "zone_cost_usd": float(zone_run["cost_usd"][b]),
+                        "cost_rel_err": float(zone_run["cost_usd"][b] / grid_cost[b] - 1.0),
+                        "grid_co2_kg": float(grid_co2[b]),
+                        "zone_co2_kg": float(zone_run["co2_kg"][b]),
+                        "co2_rel_err": float(zone_run["co2_kg"][b] / grid_co2[b] - 1.0),
+                    }
+                )
     report["wall_time_s"] = time.perf_counter() - clock
-    (out_dir / "fit-report.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out_dir / "zone" / f"{scenarios[0].plan_key()}-report.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
 
 

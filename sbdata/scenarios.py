@@ -131,11 +131,15 @@ def cache_dir() -> Path:
 
 
 def zone_params_path(scenario: Scenario) -> Path | None:
-    """The fitted zone network for the scenario's plan: shipped with the package, or in the cache."""
-    for base in (DATA_DIR / "zone", cache_dir() / "zone"):
-        path = base / f"{scenario.plan_key()}.npz"
-        if path.exists():
-            return path
+    """The zone network fitted for the scenario (`<plan_key>-<scenario>.npz`, else one for its whole plan).
+
+    The cache (`sbdata fit-zone` output) comes before the networks shipped with the package.
+    """
+    for base in (cache_dir() / "zone", DATA_DIR / "zone"):
+        for stem in (f"{scenario.plan_key()}-{scenario.name}", scenario.plan_key()):
+            path = base / f"{stem}.npz"
+            if path.exists():
+                return path
     return None
 
 
@@ -175,7 +179,7 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
         return scenario.uniform_reset_k
     key = scenario.reset_key()
     if building.fidelity == "zone":
-        for base in (DATA_DIR / "reset", cache_dir() / "reset"):
+        for base in (cache_dir() / "reset", DATA_DIR / "reset"):
             path = base / f"{key}.npz"
             if path.exists():
                 with np.load(path) as d:

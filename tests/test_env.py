@@ -178,7 +178,7 @@ def test_water_below_outside_raises_or_clips(tiny_env):
     low = {"water_bounds_k": (290.0, 355.0)}
     env = SB1Env(**tiny_env, **low)
     env.reset(seed=0)
-    with pytest.raises(WaterBelowOutsideError, match="water_temp 290.00 K < outside_temp"):
+    with pytest.raises(WaterBelowOutsideError, match="water_temp 290.000 K < outside_temp"):
         for _ in range(288):
             env.step(MIN)
     clip = SB1Env(**tiny_env, **low, water_below_outside="clip")

@@ -25,7 +25,7 @@ def test_floor_rows_and_decomposition(tiny_env):
         assert parts == pytest.approx(r["electricity_cost_usd"], rel=1e-9)
         assert r["gap_to_floor_usd"] == pytest.approx(r["total_cost_usd"] - floor["total_cost_usd"])
     assert rows["min-action-300K"]["water_bounds_k"] == [300.0, 355.0]
-    assert "water_temp 290.00 K < outside_temp" in rows["min-action-290K"]["error"]
+    assert "water_temp 290.000 K < outside_temp" in rows["min-action-290K"]["error"]
     assert rows["schedule"]["water_bounds_k"] == [310.0, 355.0]
     assert "min-action-290K | 290-355 | error" in format_floor(result)
 

@@ -215,7 +215,7 @@ def test_setpoint_errors_name_the_value(small_plan):
 def test_water_below_outside_raises_named_error(small_plan):
     b = make_building(small_plan, SinusoidWeather(300.0, 305.0))
     state = reset(b, SB1_START_UTC)
-    with pytest.raises(WaterBelowOutsideError, match=r"water_temp 290.00 K < outside_temp 300.00 K at 2023-07-06"):
+    with pytest.raises(WaterBelowOutsideError, match=r"water_temp 290.000 K < outside_temp 300.001 K at 2023-07-06"):
         step(b, state, 290.0, 285.0)
 
 

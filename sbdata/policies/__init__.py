@@ -17,6 +17,8 @@ POLICIES = {
     "min-action": "both setpoints at the bottom of their range: action (-1, -1)",
     "random": "actions uniform in [-1, 1], seeded",
     "constant": "fixed native setpoints water_k, air_k (K)",
+    "sac": "the trained SAC behaviour policy (policies/sac-sb1-summer-v1), deterministic",
+    "sac-stochastic": "the same SAC policy, sampling its squashed Gaussian (seeded)",
 }
 """Stable policy names and what they do; `noisy` and `mixture` wrap these (see `make_policy`)."""
 
@@ -47,6 +49,10 @@ def make_policy(
         base = min_action(bounds)
     elif name == "random":
         base = random_uniform(seed)
+    elif name in ("sac", "sac-stochastic"):
+        from sbdata.policies.sac import sac_policy
+
+        base = sac_policy(stochastic=name == "sac-stochastic", seed=seed)
     else:
         if water_k is None or air_k is None:
             raise ValueError("policy 'constant' needs water_k and air_k (K)")

@@ -30,7 +30,7 @@ class WaterBelowOutsideError(SimulationError):
         self.time_utc = time_utc
         self.batch_index = batch_index
         super().__init__(
-            f"water_temp {self.water_temp_k:.2f} K < outside_temp {self.outside_temp_k:.2f} K "
+            f"water_temp {self.water_temp_k:.3f} K < outside_temp {self.outside_temp_k:.3f} K "
             f"at {time_utc} (building {batch_index}): the boiler's supply water may not be colder "
             "than the outside air; raise the water setpoint"
         )

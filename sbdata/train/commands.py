@@ -47,6 +47,9 @@ def add_parser(commands) -> None:
             p.add_argument("--iterations", type=int, default=200)
             p.add_argument("--updates-per-iteration", type=int, default=200)
             p.add_argument("--checkpoint-every", type=int, default=10)
+            p.add_argument(
+                "--publish", metavar="NAME", help="copy the final policy to policies/NAME with a policy card"
+            )
         else:
             p.add_argument("--dataset", default="schedule:0.5,random:0.5", help="dataset mix by fractions or counts")
             p.add_argument("--total", type=int, default=50_000, help="transitions for a fraction mix")
@@ -73,6 +76,10 @@ def run(args: argparse.Namespace) -> int:
             **common,
         )
         summary = train_sac(cfg, args.run_dir, progress=True)
+        if args.publish:
+            from sbdata.policies.sac import publish
+
+            print(f"policy card: {publish(args.run_dir, args.publish)}")
     else:
         cfg = OfflineTrainConfig(
             algorithm=args.algorithm, dataset=args.dataset, total_transitions=args.total, updates=args.updates, **common

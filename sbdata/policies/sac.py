@@ -1,0 +1,131 @@
+"""The trained SAC behaviour policy: a d3rlpy checkpoint in `policies/` with a policy card.
+
+A card (`policies/<name>/card.json`) records how the checkpoint was trained, what it scored and the
+checkpoint's sha256. d3rlpy checkpoints are pickles, so `load_checkpoint` checks the file against its
+card before it unpickles anything, and refuses a file that does not match.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from sbdata.policies.rules import Policy
+
+POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
+DEFAULT_SAC = "sac-sb1-summer-v1"
+
+
+class PolicyError(ValueError):
+    """A missing, corrupt or mismatched policy checkpoint."""
+
+
+def policy_dir() -> Path:
+    """Where policy artefacts live: $SBDATA_POLICIES, else the repository's `policies/`."""
+    return Path(os.environ.get("SBDATA_POLICIES", POLICY_DIR))
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_card(name: str) -> tuple[dict, Path]:
+    folder = policy_dir() / name
+    card_path = folder / "card.json"
+    if not card_path.exists():
+        known = sorted(p.name for p in policy_dir().glob("*/card.json")) if policy_dir().exists() else []
+        raise PolicyError(f"no policy card at {card_path} (known policies: {', '.join(known) or 'none'})")
+    try:
+        card = json.loads(card_path.read_text())
+        checkpoint = folder / card["checkpoint"]
+        card["sha256"]  # noqa: B018
+    except (ValueError, KeyError) as exc:
+        raise PolicyError(f"policy card {card_path} is malformed: {exc}") from exc
+    return card, checkpoint
+
+
+def load_checkpoint(name: str = DEFAULT_SAC):
+    """The d3rlpy algorithm of policy `name`, after its file matched the sha256 on its card."""
+    card, checkpoint = read_card(name)
+    if not checkpoint.exists():
+        raise PolicyError(f"policy {name}: checkpoint {checkpoint} is missing")
+    digest = sha256_file(checkpoint)
+    if digest != card["sha256"]:
+        raise PolicyError(
+            f"policy {name}: checkpoint {checkpoint} has sha256 {digest}, its card says {card['sha256']}; "
+            "refusing to unpickle it"
+        )
+    import d3rlpy
+
+    return d3rlpy.load_learnable(str(checkpoint), device="cpu")
+
+
+def sac_policy(name: str = DEFAULT_SAC, stochastic: bool = False, seed: int = 0) -> Policy:
+    """SAC's deterministic action (the tanh of its mean), or a sample from its policy (seeded)."""
+    algo = load_checkpoint(name)
+    if not stochastic:
+        return lambda obs, t_utc: np.asarray(algo.predict(np.asarray(obs, np.float32)), np.float64)
+    import torch
+
+    generator_state = torch.Generator().manual_seed(seed).get_state()
+
+    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+        nonlocal generator_state
+        saved = torch.get_rng_state()
+        torch.set_rng_state(generator_state)
+        try:
+            a = np.asarray(algo.sample_action(np.asarray(obs, np.float32)), np.float64)
+            generator_state = torch.get_rng_state()
+        finally:
+            torch.set_rng_state(saved)
+        return a
+
+    return policy
+
+
+def publish(run_dir: str | Path, name: str) -> Path:
+    """Copy a finished SAC run's final checkpoint to `policies/<name>/` with its card; returns the card path."""
+    import shutil
+
+    run_dir = Path(run_dir)
+    summary_path, final = run_dir / "summary.json", run_dir / "final.d3"
+    if not summary_path.exists() or not final.exists():
+        raise PolicyError(f"{run_dir} is not a finished training run (no summary.json / final.d3)")
+    summary = json.loads(summary_path.read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    metrics = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    curve = [
+        {
+            "iteration": m["iteration"],
+            "total_cost_usd": m["eval"]["total_cost_usd"],
+            "return": m["eval"]["episode_return"],
+        }
+        for m in metrics
+        if "eval" in m
+    ]
+    folder = policy_dir() / name
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(final, folder / "model.d3")
+    card = {
+        "name": name,
+        "algorithm": "SAC (d3rlpy)",
+        "checkpoint": "model.d3",
+        "sha256": sha256_file(folder / "model.d3"),
+        "config": config,
+        "seed": config["seed"],
+        "training_curve": curve,
+        "evaluation": {"converged": summary["converged"], "best": summary["best"], "last": summary["last"]},
+        "floor_usd": summary["floor_usd"],
+        "schedule_usd": summary["schedule_usd"],
+    }
+    card_path = folder / "card.json"
+    card_path.write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    return card_path
