@@ -5,12 +5,16 @@ Rows, each one episode on the scenario's evaluation day (occupants seeded like s
 - `min-action`: both setpoints at the bottom of the normal range (310 K water, 285 K air): the floor;
 - `min-action-300K`: the same with the water range expanded down to 300 K (the paper's expanded space);
 - `min-action-290K`: expanded to 290 K, where sbsim's `water_temp < outside_temp` assert fires in summer;
-  the row reports the error instead of totals when it does.
+  the row reports the error instead of totals when it does;
+- `best-constant`: the cheapest of a grid of constant setpoints (water 310-355 K by 5 K, air 285-300 K
+  by 5 K). In summer it is the floor itself; in winter, where zones heat, it is not at the boundary.
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
+
+import numpy as np
 
 from sbdata.env import EnvConfig
 from sbdata.evaluate import run_episodes
@@ -53,6 +57,7 @@ def measure_floor(config: EnvConfig) -> dict:
         except WaterBelowOutsideError as exc:
             row["error"] = str(exc)
         rows.append(row)
+    rows.append(best_constant(config))
     by = {r["row"]: r for r in rows}
     floor = by["min-action"]["total_cost_usd"]
     for r in rows:
@@ -71,6 +76,26 @@ def measure_floor(config: EnvConfig) -> dict:
         "rows": rows,
         "note": "costs are true costs; sbsim's 160 kW cap applies only inside the reward's C2 term "
         "(electricity_cost_capped_usd)",
+    }
+
+
+SCAN_WATER_K = np.arange(310.0, 355.1, 5.0)
+SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
+
+
+def best_constant(config: EnvConfig) -> dict:
+    """The cheapest constant setpoints of the scan, all days run side by side in one vector env."""
+    sc = config.resolve()
+    water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, SCAN_AIR_K, indexing="ij"))
+    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+    actions = bounds.to_action(water, air)
+    days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water))
+    best = int(np.argmin([d.total_cost_usd for d in days]))
+    return {
+        "row": "best-constant",
+        "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)})",
+        "water_bounds_k": list(sc.water_bounds_k),
+        **days[best].to_dict(),
     }
 
 

@@ -14,7 +14,16 @@ from sbdata.floor import format_floor, measure_floor
 def test_floor_rows_and_decomposition(tiny_env):
     result = measure_floor(make_config(**tiny_env))
     rows = {r["row"]: r for r in result["rows"]}
-    assert list(rows) == ["schedule", "schedule-sbsim", "min-action", "min-action-300K", "min-action-290K"]
+    assert list(rows) == [
+        "schedule",
+        "schedule-sbsim",
+        "min-action",
+        "min-action-300K",
+        "min-action-290K",
+        "best-constant",
+    ]
+    # the scan includes the min-action setpoints, so the best constant day can only be cheaper
+    assert rows["best-constant"]["total_cost_usd"] <= rows["min-action"]["total_cost_usd"] + 1e-9
     floor = rows["min-action"]
     assert result["floor_usd_per_day"] == floor["total_cost_usd"]
     for r in rows.values():
