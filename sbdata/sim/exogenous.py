@@ -73,23 +73,30 @@ def exogenous(
 ) -> Exogenous:
     """Exogenous inputs of episodes starting at `start_utc` (B,), each `n_steps` steps of `dt` s."""
     start = np.asarray(start_utc, np.float64).reshape(-1)
-    b = len(start)
     t = start[:, None] + dt * np.arange(n_steps + 1)[None, :]
-    comfort = comfort_mode(t.ravel(), schedule).reshape(t.shape)
-    heat, cool = temperature_window(comfort.ravel(), schedule)
-    soon = comfort_mode((t + COMFORT_SOON_S).ravel(), schedule).reshape(t.shape)
-    f = _fields(t[:, 1:], "UTC" if physics.utc_tariff_clock else schedule.time_zone)
+    # Every calendar quantity is computed once per distinct time: a batch usually shares one clock.
+    u, inv = np.unique(t, return_inverse=True)
+    inv = inv.reshape(t.shape)
+    comfort_u = comfort_mode(u, schedule)
+    heat_u, cool_u = temperature_window(comfort_u, schedule)
+    soon_u = comfort_mode(u + COMFORT_SOON_S, schedule)
+    f = _fields(u, "UTC" if physics.utc_tariff_clock else schedule.time_zone)
+    price_e_u = tariffs.electricity_usd_per_j(f["hour"], f["work_day"])
+    price_g_u = tariffs.gas_usd_per_j(f["month"])
+    co2_e_u = tariffs.electricity_co2_kg_per_j(f["hour"])
+    outside_u = np.asarray(weather.temperature(u), np.float64)
+    after = inv[:, 1:]  # prices are read at the end of each step
     obs, rew = occupancy_trace(t, dt, occupancy, n_zones, occupancy_seeds, physics.occupancy_double_query)
     return Exogenous(
         t=t,
-        outside_k=np.asarray(weather.temperature(t.ravel()), np.float64).reshape(b, n_steps + 1),
-        comfort=comfort,
-        comfort_soon=soon,
-        heat_sp_k=heat.reshape(t.shape),
-        cool_sp_k=cool.reshape(t.shape),
-        price_e=tariffs.electricity_usd_per_j(f["hour"], f["work_day"]),
-        price_g=tariffs.gas_usd_per_j(f["month"]),
-        co2_e=tariffs.electricity_co2_kg_per_j(f["hour"]),
+        outside_k=outside_u[inv],
+        comfort=comfort_u[inv],
+        comfort_soon=soon_u[inv],
+        heat_sp_k=heat_u[inv],
+        cool_sp_k=cool_u[inv],
+        price_e=price_e_u[after],
+        price_g=price_g_u[after],
+        co2_e=co2_e_u[after],
         occupancy_obs=obs,
         occupancy_reward=rew,
     )
