@@ -7,7 +7,8 @@ Rows, each one episode on the scenario's evaluation day (occupants seeded like s
 - `min-action-290K`: expanded to 290 K, where sbsim's `water_temp < outside_temp` assert fires in summer;
   the row reports the error instead of totals when it does;
 - `best-constant`: the cheapest of a grid of constant setpoints (water 310-355 K by 5 K, air 285-300 K
-  by 5 K). In summer it is the floor itself; in winter, where zones heat, it is not at the boundary.
+  by 5 K), by default at zone fidelity only. In summer it is the floor itself; in winter, where zones
+  heat, it is not min-action.
 """
 
 from __future__ import annotations
@@ -39,8 +40,11 @@ def utc_offset_hours(t_utc: float, tz: str = "US/Pacific") -> float:
     return float((offset + 12.0) % 24.0 - 12.0)
 
 
-def measure_floor(config: EnvConfig) -> dict:
-    """Every row's totals (or its error), plus the floor and the schedule gap. Costs in USD/day."""
+def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
+    """Every row's totals (or its error), plus the floor and the schedule gap. Costs in USD/day.
+
+    scan: add the best-constant row (40 days); by default only at zone fidelity, where it takes a second.
+    """
     scenario = config.resolve()
     seed = scenario.evaluation_seed
     rows = []
@@ -57,7 +61,8 @@ def measure_floor(config: EnvConfig) -> dict:
         except WaterBelowOutsideError as exc:
             row["error"] = str(exc)
         rows.append(row)
-    rows.append(best_constant(config))
+    if config.fidelity == "zone" if scan is None else scan:
+        rows.append(best_constant(config))
     by = {r["row"]: r for r in rows}
     floor = by["min-action"]["total_cost_usd"]
     for r in rows:
