@@ -68,3 +68,26 @@ def tiny_env(tmp_path_factory) -> dict:
         os.environ.pop("SBDATA_CACHE", None)
     else:
         os.environ["SBDATA_CACHE"] = old
+
+
+@pytest.fixture(scope="session")
+def tiny_datasets(tiny_env, tmp_path_factory):
+    """Tiny schedule and min-action datasets (3 episodes each) in a private catalogue and Minari root."""
+    import os
+
+    import sbdata.datasets as sd
+
+    from .test_datasets import write_recipe
+
+    catalogue, root = tmp_path_factory.mktemp("catalogue"), tmp_path_factory.mktemp("minari")
+    old = {k: os.environ.get(k) for k in ("SBDATA_CATALOGUE", "MINARI_DATASETS_PATH")}
+    os.environ["SBDATA_CATALOGUE"], os.environ["MINARI_DATASETS_PATH"] = str(catalogue), str(root)
+    for policy in ("schedule", "min-action"):
+        write_recipe(catalogue, f"sbdata/sb1-summer/{policy}-v1", policy=policy)
+        sd.generate(sd.get_recipe(f"sbdata/sb1-summer/{policy}-v1"))
+    yield
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v

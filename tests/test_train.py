@@ -6,7 +6,6 @@ import json
 
 import pytest
 
-import sbdata.datasets as sd
 from sbdata.env import SB1Env
 from sbdata.train import online
 from sbdata.train.buffers import BufferSpecError, parse_mix, select
@@ -14,28 +13,7 @@ from sbdata.train.common import TrainingError
 from sbdata.train.offline import OfflineTrainConfig, train_offline
 from sbdata.train.online import SACTrainConfig, initial_buffer, train_sac
 
-from .test_datasets import write_recipe
-
 TINY_ENV = {"plan_scale": 0.15, "calibrated": False}
-
-
-@pytest.fixture(scope="module")
-def datasets(tiny_env, tmp_path_factory):
-    """Tiny schedule and min-action datasets (3 episodes each) in a private catalogue and Minari root."""
-    import os
-
-    catalogue, root = tmp_path_factory.mktemp("catalogue"), tmp_path_factory.mktemp("minari")
-    old = {k: os.environ.get(k) for k in ("SBDATA_CATALOGUE", "MINARI_DATASETS_PATH")}
-    os.environ["SBDATA_CATALOGUE"], os.environ["MINARI_DATASETS_PATH"] = str(catalogue), str(root)
-    for policy in ("schedule", "min-action"):
-        write_recipe(catalogue, f"sbdata/sb1-summer/{policy}-v1", policy=policy)
-        sd.generate(sd.get_recipe(f"sbdata/sb1-summer/{policy}-v1"))
-    yield
-    for k, v in old.items():
-        if v is None:
-            os.environ.pop(k, None)
-        else:
-            os.environ[k] = v
 
 
 def sac_config(**kw) -> SACTrainConfig:
@@ -70,7 +48,7 @@ def test_paper_defaults():
     assert SACTrainConfig(env_discount="ignore").effective_gamma == 0.99
 
 
-def test_buffer_holds_exactly_the_requested_counts(datasets):
+def test_buffer_holds_exactly_the_requested_counts(tiny_datasets):
     env = SB1Env(**TINY_ENV)
     cfg = sac_config(buffer="schedule:300,min-action:200")
     buffer, counts = initial_buffer(cfg, env)
@@ -86,7 +64,7 @@ def test_buffer_holds_exactly_the_requested_counts(datasets):
     assert empty.transition_count == 0 and none == {}
 
 
-def test_iteration_schedule_seed_and_discount(datasets, tmp_path):
+def test_iteration_schedule_seed_and_discount(tiny_datasets, tmp_path):
     summary = train_sac(sac_config(), tmp_path / "a")
     metrics = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert metrics[0]["buffer_transitions"] == 500
@@ -114,7 +92,7 @@ def test_iteration_schedule_seed_and_discount(datasets, tmp_path):
     assert ignore["effective_gamma"] == 0.99
 
 
-def test_resume_equals_an_uninterrupted_run(datasets, tmp_path, monkeypatch):
+def test_resume_equals_an_uninterrupted_run(tiny_datasets, tmp_path, monkeypatch):
     cfg = sac_config(iterations=3)
     full = train_sac(cfg, tmp_path / "full")
     real = online.collect_episode
@@ -136,7 +114,7 @@ def test_resume_equals_an_uninterrupted_run(datasets, tmp_path, monkeypatch):
     assert resumed["converged"] == full["converged"]
 
 
-def test_run_directory_of_another_config_is_refused(datasets, tmp_path):
+def test_run_directory_of_another_config_is_refused(tiny_datasets, tmp_path):
     train_sac(sac_config(iterations=1), tmp_path / "r")
     with pytest.raises(TrainingError, match="another config .*buffer"):
         train_sac(sac_config(iterations=1, buffer="schedule:100"), tmp_path / "r")
@@ -151,7 +129,7 @@ def test_run_directory_of_another_config_is_refused(datasets, tmp_path):
         ("schedule=100", BufferSpecError, "malformed mix item"),
     ],
 )
-def test_bad_buffer_specs_fail_before_training(datasets, tmp_path, buffer, error, message):
+def test_bad_buffer_specs_fail_before_training(tiny_datasets, tmp_path, buffer, error, message):
     with pytest.raises(error, match=message):
         train_sac(sac_config(buffer=buffer, buffer_capacity=1000), tmp_path / "x")
     assert not (tmp_path / "x" / "metrics.jsonl").exists()
@@ -169,7 +147,7 @@ def test_bad_hyperparameters_are_named():
 
 
 @pytest.mark.parametrize("algorithm", ["cql", "iql", "td3bc", "bc"])
-def test_offline_algorithms_train_evaluate_and_reload(datasets, tmp_path, algorithm):
+def test_offline_algorithms_train_evaluate_and_reload(tiny_datasets, tmp_path, algorithm):
     import d3rlpy
 
     cfg = OfflineTrainConfig(
@@ -186,7 +164,12 @@ def test_offline_algorithms_train_evaluate_and_reload(datasets, tmp_path, algori
     assert summary["dataset"] == {"sbdata/sb1-summer/schedule-v1": 300, "sbdata/sb1-summer/min-action-v1": 300}
     assert summary["converged"]["last_k"] == 2
     model = d3rlpy.load_learnable(str(tmp_path / algorithm / "final.d3"), device="cpu")
-    obs = SB1Env(**TINY_ENV).reset(seed=0)[0][None]
-    assert model.predict(obs).shape == (1, 2)
+    # the reloaded model acts exactly as the trained one did in its last evaluation
+    from sbdata.env import make_config
+    from sbdata.train.common import evaluate_actor
+
+    day = evaluate_actor(make_config(**TINY_ENV), model.predict, 17321)
+    assert day.total_cost_usd == summary["last"]["total_cost_usd"]
+    assert day.episode_return == summary["last"]["episode_return"]
     again = train_offline(cfg, tmp_path / f"{algorithm}-again")
     assert again["last"] == summary["last"]
