@@ -108,7 +108,13 @@ def simulator_settings(recipe: Recipe) -> dict:
     cfg = make_config(**recipe.env_kwargs())
     sc = cfg.resolve()
     params = zone_params_path(sc) if cfg.fidelity == "zone" else None
+    policy = None
+    if recipe.policy.startswith("sac"):
+        from sbdata.policies.sac import DEFAULT_SAC, read_card
+
+        policy = {"name": DEFAULT_SAC, "checkpoint_sha256": read_card(DEFAULT_SAC)[0]["sha256"]}
     return {
+        "policy_checkpoint": policy,
         "env": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()},
         "scenario": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(sc).items()},
         "zone_params_sha256": hashlib.sha256(params.read_bytes()).hexdigest() if params else None,
