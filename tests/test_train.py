@@ -173,3 +173,13 @@ def test_offline_algorithms_train_evaluate_and_reload(tiny_datasets, tmp_path, a
     assert day.episode_return == summary["last"]["episode_return"]
     again = train_offline(cfg, tmp_path / f"{algorithm}-again")
     assert again["last"] == summary["last"]
+
+
+def test_corrupt_checkpoint_is_reported_before_training(tiny_datasets, tmp_path):
+    cfg = sac_config(iterations=1)
+    train_sac(cfg, tmp_path / "r")
+    (tmp_path / "r" / "checkpoint" / "state.pkl").write_bytes(b"not a pickle")
+    before = (tmp_path / "r" / "metrics.jsonl").read_text()
+    with pytest.raises(TrainingError, match="cannot be resumed"):
+        train_sac(cfg, tmp_path / "r")
+    assert (tmp_path / "r" / "metrics.jsonl").read_text() == before

@@ -204,7 +204,13 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     rng = np.random.default_rng(cfg.seed)
     start = 0
     if run.checkpoint.exists():
-        start, buffer, rng = _load_checkpoint(run.checkpoint, sac, env, cfg)
+        try:
+            start, buffer, rng = _load_checkpoint(run.checkpoint, sac, env, cfg)
+        except Exception as exc:  # a torn or foreign checkpoint can fail in torch, pickle or numpy
+            raise TrainingError(
+                f"checkpoint {run.checkpoint} cannot be resumed ({type(exc).__name__}: {exc}); "
+                "delete it to start the run again"
+            ) from exc
         run.keep_metrics(start)
     else:
         run.keep_metrics(0)
