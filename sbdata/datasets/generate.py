@@ -159,14 +159,7 @@ def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, f
         built = staging / recipe.id
         if not (built / "data" / "metadata.json").exists():
             raise DatasetError(f"minari did not write {recipe.id} completely")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        old = None
-        if target.exists():
-            old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex}")
-            os.replace(target, old)
-        os.replace(built, target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        install_dir(built, target)
         _copy_namespace_metadata(staging, root, recipe.id)
     finally:
         if previous is None:
@@ -177,6 +170,18 @@ def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, f
         with contextlib.suppress(OSError):
             (root / ".staging").rmdir()
     return target
+
+
+def install_dir(complete: Path, target: Path) -> None:
+    """Move a complete dataset directory onto `target`; an old copy is swapped out only at the last moment."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    old = None
+    if target.exists():
+        old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex}")
+        os.replace(target, old)
+    os.replace(complete, target)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _copy_namespace_metadata(staging: Path, root: Path, dataset_id: str) -> None:

@@ -28,7 +28,7 @@ import urllib.request
 import uuid
 from pathlib import Path, PurePosixPath
 
-from sbdata.datasets.generate import dataset_dir, minari_root
+from sbdata.datasets.generate import dataset_dir, install_dir, minari_root
 from sbdata.datasets.locks import compare, file_digests, read_lock
 from sbdata.datasets.recipes import DatasetError, get_recipe, parse_id
 
@@ -176,22 +176,10 @@ def download(dataset_id: str, remote: str, force: bool = False) -> Path:
         problems = compare(lock, lock["arrays"], file_digests(unpacked))
         if problems:
             raise DatasetError(f"downloaded {dataset_id} does not match its lock: " + "; ".join(problems))
-        _install(unpacked, target)
+        install_dir(unpacked, target)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return target
-
-
-def _install(unpacked: Path, target: Path) -> None:
-    """Move a complete dataset directory onto `target`, replacing any old one only at the last moment."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    old = None
-    if target.exists():
-        old = target.with_name(f".{target.name}.old-{uuid.uuid4().hex}")
-        os.replace(target, old)
-    os.replace(unpacked, target)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def _download_minari(dataset_id: str, remote: str, force: bool) -> Path:
@@ -208,7 +196,7 @@ def _download_minari(dataset_id: str, remote: str, force: bool) -> Path:
             minari.download_dataset(dataset_id, force_download=force)
         except Exception as exc:  # minari raises many types; report them as one
             raise DatasetError(f"minari could not download {dataset_id} from {remote}: {exc}") from exc
-        _install(staging / dataset_id, target)
+        install_dir(staging / dataset_id, target)
     finally:
         for k, v in previous.items():
             if v is None:
