@@ -82,7 +82,10 @@ def histogram(values: np.ndarray, bins: np.ndarray) -> np.ndarray:
     """sbsim's HistogramReducer: fractions of values per bin; values clipped to [b_0, b_-1] (B, len(bins))."""
     b, n = values.shape
     nb = len(bins)
-    idx = np.searchsorted(bins, values, side="right") - 1  # below b_0 gives -1, clipped into bin 0 next
+    if np.array_equal(bins, bins[0] + np.arange(nb)):  # 1-wide bins from an integer: floor is exact
+        idx = np.floor(values - bins[0]).astype(np.int64)
+    else:
+        idx = np.searchsorted(bins, values, side="right") - 1  # below b_0 gives -1, clipped into bin 0 next
     np.clip(idx, 0, nb - 1, out=idx)
     idx += (np.arange(b) * nb)[:, None]
     return np.bincount(idx.ravel(), minlength=b * nb).reshape(b, nb) / n
