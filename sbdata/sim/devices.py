@@ -30,23 +30,16 @@ def thermostat_update(
     """
     lo, hi = heating_sp[:, None], cooling_sp[:, None]
     mid = 0.5 * (hi - lo) + lo
-    default = np.where(
-        zone_temp < lo,
-        HEAT,
-        np.where(
-            zone_temp > hi,
-            COOL,
-            np.where(
-                (zone_temp < mid) & (mode == HEAT),
-                HEAT,
-                np.where((zone_temp > mid) & (mode == COOL), COOL, OFF),
-            ),
-        ),
-    )
+    # Default control with hysteresis to the midpoint: below lo heat; above hi cool; a heating zone keeps
+    # heating up to the midpoint and a cooling one cooling down to it. (lo < mid < hi, so the masks
+    # below are the nested conditions of spec §3.4 written as boolean algebra.)
+    heat = (zone_temp < lo) | ((zone_temp < mid) & (mode == HEAT))
+    cool = ~heat & ((zone_temp > hi) | ((zone_temp > mid) & (mode == COOL)))
+    default = heat.astype(np.int8) * np.int8(HEAT) + cool.astype(np.int8) * np.int8(COOL)
     stay_passive = (mode == PASSIVE_COOL) & (zone_temp > lo)
-    eco = np.where(stay_passive, PASSIVE_COOL, default)
+    eco = np.where(stay_passive, np.int8(PASSIVE_COOL), default)
     just_left_comfort = ~comfort_now & comfort_before
-    out = np.where(comfort_now[:, None], default, np.where(just_left_comfort[:, None], PASSIVE_COOL, eco))
+    out = np.where(comfort_now[:, None], default, np.where(just_left_comfort[:, None], np.int8(PASSIVE_COOL), eco))
     return out.astype(np.int8)
 
 

@@ -175,6 +175,7 @@ class ZoneModel:
     zone_mean: sp.csr_matrix  # (Z, n): zone means = zone_mean @ x
     rec: sp.csr_matrix  # (1, n): return-air weights
     heat_gain: np.ndarray  # (n,) K per W of the node's zone heat
+    heated_nodes: np.ndarray  # indices of the nodes with a heat gain
 
     fidelity = "zone"
 
@@ -205,6 +206,7 @@ class ZoneModel:
             zone_mean=mean,
             rec=sp.csr_matrix(params.rec_weight[None, :]),
             heat_gain=gain,
+            heated_nodes=np.flatnonzero(gain != 0),
         )
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
@@ -248,7 +250,8 @@ class ZoneModel:
         """One step: (new nodes, zeros for Jacobi iterations, zeros for the last increment)."""
         p = self.params
         new = csr_times(p.a, np.ascontiguousarray(x.T))  # (n, B)
-        new += self.heat_gain[:, None] * np.ascontiguousarray(zone_q.T)[p.node_zone]
+        heated = self.heated_nodes
+        new[heated] += self.heat_gain[heated, None] * np.ascontiguousarray(zone_q.T)[p.node_zone[heated]]
         new += p.e[:, None] * outside_k[None, :]
         if p.c.any():
             new += p.c[:, None]
