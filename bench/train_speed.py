@@ -71,6 +71,8 @@ def main() -> None:
         f"(collect {collect / len(metrics):.2f} s, eval {evaluate / len(metrics):.2f} s); "
         f"run with setup and floor measurement {total:.1f} s"
     )
+    default = (collect + evaluate / 5) / (collect + update + evaluate / 5)
+    print(f"with the default evaluation every 5 iterations: outside updates {100 * default:.1f}%")
 
 
 if __name__ == "__main__":
