@@ -211,10 +211,12 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     from sbdata.datasets.commands import add_parser as add_datasets_parser
+    from sbdata.study.commands import add_parser as add_study_parser
     from sbdata.train.commands import add_parser as add_train_parser
 
     add_datasets_parser(commands)
     add_train_parser(commands)
+    add_study_parser(commands)
     return parser
 
 
@@ -411,6 +413,10 @@ def main(argv: list[str] | None = None) -> int:
             from sbdata.train.commands import run as run_train
 
             status = run_train(args)
+        elif args.command == "study":
+            from sbdata.study.commands import run as run_study_command
+
+            status = run_study_command(args)
         else:  # argparse only accepts known commands
             parser.error(f"unknown command {args.command!r}")
     except BrokenPipeError:  # stdout closed early (e.g. piped into `head`): stop quietly

@@ -1,0 +1,44 @@
+"""`sbdata study run SPEC` and `sbdata study report DIR`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(commands) -> None:
+    st = commands.add_parser("study", help="run a buffer-mix study from a spec, and report its leaderboard")
+    sub = st.add_subparsers(dest="study_command", metavar="ACTION", required=True)
+    run = sub.add_parser("run", help="expand a spec (eval/*.toml) into runs and execute them, resumably")
+    run.add_argument("spec", help="study spec, e.g. eval/smoke.toml")
+    run.add_argument("--out", help="results directory (default: runs/study-<name>)")
+    run.add_argument("--workers", type=int, default=2, help="parallel worker processes (one torch thread each)")
+    run.add_argument("--backend", choices=("local", "ray"), default="local")
+    run.add_argument("--ray-address", help="an existing Ray cluster (default: start a local one)")
+    run.add_argument("--report", metavar="DIR", help="also write the leaderboard and figures to DIR when done")
+    rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
+    rep.add_argument("results")
+    rep.add_argument("--out", default="eval", help="where leaderboard.json, leaderboard.md and figures/ go")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sbdata.study.report import report
+    from sbdata.study.runner import run_study
+    from sbdata.study.spec import read_spec
+
+    if args.study_command == "run":
+        out = Path(args.out) if args.out else Path("runs") / f"study-{read_spec(args.spec).name}"
+        result = run_study(args.spec, out, workers=args.workers, backend=args.backend, ray_address=args.ray_address)
+        print(json.dumps(result, indent=2))
+        if args.report:
+            summary = report(out, args.report)
+            print((Path(args.report) / "leaderboard.md").read_text())
+            print(f"figures: {', '.join(summary['figures'])}")
+        return 1 if result["failed"] else 0
+    summary = report(args.results, args.out)
+    print((Path(args.out) / "leaderboard.md").read_text())
+    if summary["rejected"]:
+        print("rejected records:\n  " + "\n  ".join(summary["rejected"]))
+    print(f"{summary['records']} records, {summary['entries']} entries; figures in {Path(args.out) / 'figures'}")
+    return 0

@@ -1,0 +1,270 @@
+"""`sbdata study report DIR`: records -> leaderboard.json (schema-checked), a Markdown table, figures.
+
+Records of one method, scenario and grid point are merged over seeds: mean and 95% t-interval of
+the converged cost (and its electricity/gas split), CO2, comfort, gap to the floor and normalised
+score (0 = schedule, 100 = floor). A record that fails `eval/record.schema.json` is reported and
+left out, never merged.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+from scipy import stats
+
+SCHEMA_DIR = Path(__file__).resolve().parents[2] / "eval"
+METRICS = (
+    "total_cost_usd",
+    "electricity_cost_usd",
+    "gas_cost_usd",
+    "co2_kg",
+    "comfort_violation_pct",
+    "gap_to_floor_usd",
+    "gap_to_floor_pct",
+    "normalised_score",
+)
+
+
+def _schema(name: str) -> dict:
+    return json.loads((SCHEMA_DIR / name).read_text())
+
+
+def load_records(results: Path) -> tuple[list[dict], list[str]]:
+    """Valid records, and one line per rejected record file."""
+    schema = _schema("record.schema.json")
+    good, rejected = [], []
+    for path in sorted((results / "records").glob("*.json")):
+        if path.name.endswith(".failed.json"):
+            rejected.append(f"{path.name}: the run failed ({json.loads(path.read_text()).get('error', '?')})")
+            continue
+        try:
+            record = json.loads(path.read_text())
+            jsonschema.validate(record, schema)
+        except (ValueError, jsonschema.ValidationError) as exc:
+            rejected.append(f"{path.name}: {getattr(exc, 'message', exc)}")
+            continue
+        good.append(record)
+    return good, rejected
+
+
+def _interval(values: list[float]) -> dict:
+    a = np.asarray(values, np.float64)
+    n = len(a)
+    mean = float(a.mean())
+    if n < 2:
+        return {"mean": mean, "ci95": None, "n": n}
+    half = float(stats.t.ppf(0.975, n - 1) * a.std(ddof=1) / np.sqrt(n))
+    return {"mean": mean, "ci95": half, "n": n}
+
+
+def merge(records: list[dict]) -> list[dict]:
+    """One leaderboard entry per (method, scenario, grid point), plus the measured baselines."""
+    groups: dict[str, list[dict]] = defaultdict(list)
+    for r in records:
+        run = r["run"]
+        key = json.dumps([run["method"], run["scenario"], run["algorithm"], run["params"], run["env"]], sort_keys=True)
+        groups[key].append(r)
+    entries, baselines = [], {}
+    for rs in groups.values():
+        run = rs[0]["run"]
+        conv = [r["summary"]["converged"] for r in rs]
+        s0 = rs[0]["summary"]
+        entries.append(
+            {
+                "method": run["method"],
+                "scenario": run["scenario"],
+                "algorithm": run["algorithm"],
+                "params": run["params"],
+                "env": run["env"],
+                "mix": run["params"].get("buffer", run["params"].get("dataset")),
+                "effective_gamma": rs[0]["effective_gamma"],
+                "seeds": sorted(r["run"]["seed"] for r in rs),
+                "budget": run["budget"],
+                "converged_last_k": conv[0].get("last_k"),
+                **{m: _interval([c[m] for c in conv]) for m in METRICS},
+                "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
+                "last_total_cost_usd": _interval([r["summary"]["last"]["total_cost_usd"] for r in rs]),
+                "floor_usd": s0["floor_usd"],
+                "schedule_usd": s0["schedule_usd"],
+                "datasets": {k: v for r in rs for k, v in r["datasets"].items()},
+                "sbdata_version": rs[0]["sbdata_version"],
+            }
+        )
+        baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"])
+    for scenario, (floor, sched) in sorted(baselines.items()):
+        for name, cost in (("schedule", sched), ("min-action (floor)", floor)):
+            entries.append({"method": name, "scenario": scenario, "algorithm": "rule", "deterministic_cost_usd": cost})
+    return sorted(
+        entries, key=lambda e: (e["scenario"], e.get("total_cost_usd", {}).get("mean", e.get("deterministic_cost_usd")))
+    )
+
+
+def markdown(entries: list[dict]) -> str:
+    lines = [
+        "| scenario | method | mix | γ_eff | seeds | cost $ (mean ± 95% CI) | electricity $ | gas $ | CO2 kg "
+        "| comfort % | gap to floor | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in entries:
+        if "deterministic_cost_usd" in e:
+            lines.append(f"| {e['scenario']} | {e['method']} | | | | {e['deterministic_cost_usd']:.2f} | | | | | | |")
+            continue
+        ci = e["total_cost_usd"]["ci95"]
+        cost = f"{e['total_cost_usd']['mean']:.2f}" + (f" ± {ci:.2f}" if ci is not None else "")
+        lines.append(
+            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {e['effective_gamma']:.3f} | "
+            f"{len(e['seeds'])} | {cost} | "
+            f"{e['electricity_cost_usd']['mean']:.2f} | {e['gas_cost_usd']['mean']:.3f} | {e['co2_kg']['mean']:.2f} | "
+            f"{e['comfort_violation_pct']['mean']:.1f} | {e['gap_to_floor_pct']['mean']:+.2f}% | "
+            f"{e['normalised_score']['mean']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def schedule_fraction(mix: str | None) -> float | None:
+    """Share of `schedule` transitions in a count mix (None for fractions or no mix)."""
+    if not mix or mix in ("empty", "none"):
+        return 0.0 if mix else None
+    counts = {}
+    for part in mix.split(","):
+        name, _, amount = part.partition(":")
+        if "." in amount:
+            return float(amount) if name.strip().endswith("schedule") else None
+        counts[name.strip()] = int(amount)
+    total = sum(counts.values())
+    return (
+        sum(v for k, v in counts.items() if k.rsplit("/", 1)[-1].split("-v")[0] == "schedule") / total if total else 0.0
+    )
+
+
+def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
+    """The study's figures as PNGs under `out`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for scenario in sorted({e["scenario"] for e in entries}):
+        es = [e for e in entries if e["scenario"] == scenario and "total_cost_usd" in e]
+        if not es:
+            continue
+        floor, sched = es[0]["floor_usd"], es[0]["schedule_usd"]
+        tag = scenario
+
+        fig, ax = plt.subplots(figsize=(8, 4))
+        names = [e["method"] + (f"\n{e['mix']}" if e["mix"] else "") for e in es]
+        means = [e["total_cost_usd"]["mean"] for e in es]
+        errs = [e["total_cost_usd"]["ci95"] or 0.0 for e in es]
+        ax.bar(range(len(es)), means, yerr=errs, color="tab:blue", capsize=3)
+        ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
+        ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+        ax.set_xticks(range(len(es)), names, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel("converged daily cost ($)")
+        lo = min(means + [floor]) - 0.5
+        ax.set_ylim(lo, max(means + [sched]) + 0.5)
+        ax.set_title(f"{scenario}: cost per method (mean ± 95% CI)")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        paths.append(out / f"{tag}-cost-per-method.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(7, 4))
+        steps = (
+            [("schedule", sched)]
+            + sorted(((e["method"], e["total_cost_usd"]["mean"]) for e in es), key=lambda x: -x[1])
+            + [("floor", floor)]
+        )
+        for i in range(1, len(steps)):
+            ax.bar(
+                i,
+                steps[i - 1][1] - steps[i][1],
+                bottom=steps[i][1],
+                color="tab:green" if steps[i - 1][1] >= steps[i][1] else "tab:red",
+            )
+        ax.set_xticks(range(1, len(steps)), [s[0] for s in steps[1:]], rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel("daily cost ($): step from the previous bar")
+        ax.set_title(f"{scenario}: gap decomposition from schedule to floor")
+        fig.tight_layout()
+        paths.append(out / f"{tag}-gap-decomposition.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(7, 4))
+        rs = [r for r in records if r["run"]["scenario"] == scenario]
+        for i, e in enumerate(es):
+            pts = [
+                r["summary"]["converged"]["total_cost_usd"]
+                for r in rs
+                if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]
+            ]
+            marker = "o" if e["effective_gamma"] < 0.95 else "s"
+            ax.scatter([i] * len(pts), pts, marker=marker, alpha=0.7)
+        ax.axhline(floor, color="k", ls="--")
+        ax.set_xticks(range(len(es)), names, rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel("converged cost per seed ($)")
+        ax.set_title(f"{scenario}: configurations (o: γ_eff < 0.95, s: otherwise)")
+        fig.tight_layout()
+        paths.append(out / f"{tag}-ablation-scatter.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for e in es:
+            f = schedule_fraction(e["mix"])
+            if f is not None:
+                ax.errorbar(
+                    f, e["total_cost_usd"]["mean"], yerr=e["total_cost_usd"]["ci95"] or 0.0, fmt="o", label=e["method"]
+                )
+        ax.axhline(floor, color="k", ls="--")
+        ax.set_xlabel("fraction of schedule transitions in the initial buffer / dataset")
+        ax.set_ylabel("converged cost ($)")
+        ax.set_title(f"{scenario}: cost against schedule share")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        paths.append(out / f"{tag}-schedule-fraction.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for e in es:
+            curves = [r["curve"] for r in rs if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]]
+            if curves and curves[0]:
+                its = [c["iteration"] for c in curves[0]]
+                mean = np.mean(
+                    [[c["total_cost_usd"] for c in cv[: len(its)]] for cv in curves if len(cv) >= len(its)], axis=0
+                )
+                ax.plot(its, mean, label=e["method"])
+        ax.axhline(floor, color="k", ls="--")
+        ax.set_xlabel("iteration (SAC) / update (offline)")
+        ax.set_ylabel("evaluation cost ($)")
+        ax.set_title(f"{scenario}: learning curves (mean over seeds)")
+        ax.legend(fontsize=6)
+        fig.tight_layout()
+        paths.append(out / f"{tag}-learning-curves.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    return paths
+
+
+def report(results: str | Path, out: str | Path) -> dict:
+    """Merge, validate and write leaderboard.json, leaderboard.md and the figures into `out`."""
+    results, out = Path(results), Path(out)
+    if not (results / "study.json").exists():
+        raise ValueError(f"{results} is not a study results directory (no study.json)")
+    study = json.loads((results / "study.json").read_text())
+    records, rejected = load_records(results)
+    entries = merge(records)
+    board = {"study": study["name"], "spec_sha256": study["spec_sha256"], "entries": entries, "rejected": rejected}
+    jsonschema.validate(board, _schema("leaderboard.schema.json"))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
+    (out / "leaderboard.md").write_text(markdown(entries) + "\n")
+    paths = figures(entries, records, out / "figures")
+    return {"entries": len(entries), "records": len(records), "rejected": rejected, "figures": [str(p) for p in paths]}

@@ -1,0 +1,191 @@
+"""Study specs (TOML in `eval/`): scenarios, methods with grids, seeds and budgets, expanded into runs.
+
+    name = "smoke"
+    scenarios = ["sb1-summer"]
+    seeds = [0, 1, 2]
+    [env]                    # env keywords for every run (e.g. plan_scale for a tiny building)
+    [budget]
+    iterations = 200         # online SAC iterations
+    updates_per_iteration = 200
+    eval_every = 5
+    offline_updates = 10000
+    offline_eval_every = 1000
+    [[methods]]
+    name = "sac-prefilled"
+    algorithm = "sac"
+    buffer = ["schedule:1440"]          # a list is a grid axis
+    env_discount = ["coupled", "ignore"]
+    [[methods]]
+    name = "cql"
+    algorithm = "cql"
+    dataset = ["schedule:0.5,random:0.5"]
+    total = 50000
+
+Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, observation,
+reward_weights, water_bounds_k; offline: dataset, total, env_discount, gamma, observation,
+reward_weights. A key a method cannot take, or an unknown key anywhere, is an error that names it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sbdata.scenarios import SCENARIOS
+from sbdata.train.offline import ALGORITHMS
+
+TOP_KEYS = {"name", "description", "scenarios", "seeds", "env", "budget", "methods"}
+BUDGET_KEYS = {
+    "iterations",
+    "updates_per_iteration",
+    "eval_every",
+    "offline_updates",
+    "offline_eval_every",
+    "batch_size",
+}
+ENV_AXES = {"observation", "reward_weights", "water_bounds_k"}
+SAC_AXES = {"buffer", "env_discount", "gamma"} | ENV_AXES
+OFFLINE_AXES = {"dataset", "total", "env_discount", "gamma"} | ENV_AXES
+DEFAULT_BUDGET = {
+    "iterations": 200,
+    "updates_per_iteration": 200,
+    "eval_every": 5,
+    "offline_updates": 10_000,
+    "offline_eval_every": 1_000,
+    "batch_size": 256,
+}
+
+
+class StudySpecError(ValueError):
+    """A study spec with an unknown key or an impossible combination; the message names it."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run of a study."""
+
+    method: str
+    algorithm: str
+    scenario: str
+    seed: int
+    params: dict = field(default_factory=dict)  # the method's axes for this run
+    env: dict = field(default_factory=dict)
+    budget: dict = field(default_factory=dict)
+
+    @property
+    def run_id(self) -> str:
+        text = json.dumps(
+            [self.method, self.algorithm, self.scenario, self.seed, self.params, self.env, self.budget], sort_keys=True
+        )
+        return f"{self.method}-{self.scenario}-s{self.seed}-{hashlib.sha256(text.encode()).hexdigest()[:10]}"
+
+    def to_dict(self) -> dict:
+        return {
+            "run_id": self.run_id,
+            "method": self.method,
+            "algorithm": self.algorithm,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "params": self.params,
+            "env": self.env,
+            "budget": self.budget,
+        }
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    name: str
+    description: str
+    scenarios: list[str]
+    seeds: list[int]
+    env: dict
+    budget: dict
+    methods: list[dict]
+    sha256: str
+
+    def runs(self) -> list[RunSpec]:
+        """Every (method grid point, scenario, seed), in spec order."""
+        out = []
+        for m in self.methods:
+            axes = {k: _axis_values(k, v) for k, v in m.items() if k not in ("name", "algorithm")}
+            keys = sorted(axes)
+            for values in itertools.product(*(axes[k] for k in keys)):
+                params = dict(zip(keys, values, strict=True))
+                for scenario in self.scenarios:
+                    for seed in self.seeds:
+                        out.append(RunSpec(m["name"], m["algorithm"], scenario, seed, params, self.env, self.budget))
+        return out
+
+
+VECTOR_AXES = ("reward_weights", "water_bounds_k")  # one value is itself a list of numbers
+
+
+def _axis_values(key: str, value) -> list:
+    """The grid values of one axis: a list is a grid (a list of lists for the vector-valued keys)."""
+    if key in VECTOR_AXES:
+        return value if value and isinstance(value[0], list) else [value]
+    return value if isinstance(value, list) else [value]
+
+
+def _check_keys(where: str, got: set, allowed: set) -> None:
+    unknown = sorted(got - allowed)
+    if unknown:
+        raise StudySpecError(f"{where}: unknown key(s) {unknown}; allowed are {sorted(allowed)}")
+
+
+def read_spec(path: str | Path) -> StudySpec:
+    """Parse and check a study spec; `StudySpecError` names the first problem."""
+    path = Path(path)
+    try:
+        raw_bytes = path.read_bytes()
+        raw = tomllib.loads(raw_bytes.decode())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise StudySpecError(f"cannot read study spec {path}: {exc}") from exc
+    where = f"study spec {path}"
+    _check_keys(where, set(raw), TOP_KEYS)
+    for key in ("name", "scenarios", "seeds", "methods"):
+        if key not in raw:
+            raise StudySpecError(f"{where}: missing key {key!r}")
+    for sc in raw["scenarios"]:
+        if sc not in SCENARIOS:
+            raise StudySpecError(f"{where}: unknown scenario {sc!r}; known are {sorted(SCENARIOS)}")
+    seeds = raw["seeds"]
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
+        raise StudySpecError(f"{where}: seeds must be a non-empty list of whole numbers >= 0, got {seeds!r}")
+    budget = dict(DEFAULT_BUDGET)
+    _check_keys(f"{where} [budget]", set(raw.get("budget", {})), BUDGET_KEYS)
+    budget.update(raw.get("budget", {}))
+    for k, v in budget.items():
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise StudySpecError(f"{where} [budget]: {k} must be a whole number >= 1, got {v!r}")
+    names = set()
+    for i, m in enumerate(raw["methods"]):
+        mwhere = f"{where} [[methods]] #{i + 1}"
+        if "name" not in m or "algorithm" not in m:
+            raise StudySpecError(f"{mwhere}: needs a name and an algorithm")
+        if m["name"] in names:
+            raise StudySpecError(f"{mwhere}: method name {m['name']!r} is used twice")
+        names.add(m["name"])
+        algo = m["algorithm"]
+        if algo == "sac":
+            _check_keys(f"{mwhere} (sac)", set(m) - {"name", "algorithm"}, SAC_AXES)
+        elif algo in ALGORITHMS:
+            _check_keys(f"{mwhere} ({algo})", set(m) - {"name", "algorithm"}, OFFLINE_AXES)
+            if "dataset" not in m:
+                raise StudySpecError(f"{mwhere}: offline method {algo!r} needs a dataset mix")
+        else:
+            raise StudySpecError(f"{mwhere}: unknown algorithm {algo!r}; choose sac or one of {', '.join(ALGORITHMS)}")
+    return StudySpec(
+        name=str(raw["name"]),
+        description=str(raw.get("description", "")),
+        scenarios=list(raw["scenarios"]),
+        seeds=list(seeds),
+        env=dict(raw.get("env", {})),
+        budget=budget,
+        methods=list(raw["methods"]),
+        sha256=hashlib.sha256(raw_bytes).hexdigest(),
+    )

@@ -1,0 +1,137 @@
+"""Studies: spec checks and expansion, a real two-worker run at toy budgets, resume, refusal, report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import pytest
+
+from sbdata.cli import main
+from sbdata.study.report import report
+from sbdata.study.runner import run_study
+from sbdata.study.spec import StudySpecError, read_spec
+
+EVAL = Path(__file__).resolve().parents[1] / "eval"
+TINY_SPEC = """name = "tiny"
+scenarios = ["sb1-summer"]
+seeds = [0, 1]
+
+[env]
+plan_scale = 0.15
+calibrated = false
+
+[budget]
+iterations = 2
+updates_per_iteration = 3
+eval_every = 1
+offline_updates = 4
+offline_eval_every = 2
+batch_size = 32
+
+[[methods]]
+name = "sac"
+algorithm = "sac"
+buffer = ["schedule:288", "empty"]
+
+[[methods]]
+name = "bc"
+algorithm = "bc"
+dataset = "schedule:0.5,min-action:0.5"
+total = 300
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda s: s.replace('name = "tiny"', 'name = "tiny"\ncolour = "red"'), r"unknown key\(s\) \['colour'\]"),
+        (
+            lambda s: s.replace('buffer = ["schedule:288", "empty"]', 'dataset = "schedule:1.0"'),
+            r"\(sac\): unknown key",
+        ),
+        (lambda s: s.replace('algorithm = "bc"', 'algorithm = "ppo"'), "unknown algorithm 'ppo'"),
+        (lambda s: s.replace('dataset = "schedule:0.5,min-action:0.5"\n', ""), "needs a dataset mix"),
+        (lambda s: s.replace('["sb1-summer"]', '["sb9"]'), "unknown scenario 'sb9'"),
+        (lambda s: s.replace("seeds = [0, 1]", "seeds = []"), "seeds must be"),
+        (lambda s: s.replace("iterations = 2", "iterations = 0"), "iterations must be"),
+        (lambda s: s.replace('name = "bc"', 'name = "sac"'), "used twice"),
+        (lambda s: s.replace("[budget]", "[budget]\nepochs = 3"), r"\[budget\]: unknown key"),
+    ],
+)
+def test_bad_specs_are_rejected_naming_the_key(tmp_path, edit, message):
+    with pytest.raises(StudySpecError, match=message):
+        read_spec(write(tmp_path, edit(TINY_SPEC)))
+
+
+def test_grid_expansion(tmp_path):
+    spec = read_spec(
+        write(
+            tmp_path,
+            TINY_SPEC.replace(
+                'buffer = ["schedule:288", "empty"]',
+                'buffer = ["schedule:288", "empty"]\nenv_discount = ["coupled", "ignore"]',
+            ),
+        )
+    )
+    runs = spec.runs()
+    assert len(runs) == 2 * 2 * 2 + 2  # sac: 2 buffers x 2 discounts x 2 seeds; bc: 2 seeds
+    assert len({r.run_id for r in runs}) == len(runs)
+    assert {r.params["env_discount"] for r in runs if r.algorithm == "sac"} == {"coupled", "ignore"}
+
+
+@pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix"])
+def test_shipped_specs_parse(name):
+    spec = read_spec(EVAL / f"{name}.toml")
+    assert spec.runs() and len(spec.seeds) >= 2
+
+
+def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
+    spec = write(tmp_path, TINY_SPEC)
+    out = tmp_path / "results"
+    result = run_study(spec, out, workers=2, progress=False)
+    assert result == {"runs": 6, "skipped": 0, "done": 6, "failed": []}
+    records = sorted((out / "records").glob("*.json"))
+    assert len(records) == 6
+    assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
+
+    other = write(tmp_path, TINY_SPEC.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"), "other.toml")
+    with pytest.raises(StudySpecError, match="from another spec"):
+        run_study(other, out, progress=False)
+
+    bad = json.loads(records[0].read_text())
+    del bad["summary"]["converged"]["total_cost_usd"]
+    (out / "records" / "broken.json").write_text(json.dumps(bad))
+    summary = report(out, tmp_path / "board")
+    assert len(summary["rejected"]) == 1 and summary["rejected"][0].startswith("broken.json")
+    board = json.loads((tmp_path / "board" / "leaderboard.json").read_text())
+    jsonschema.validate(board, json.loads((EVAL / "leaderboard.schema.json").read_text()))
+    sac = [e for e in board["entries"] if e["method"] == "sac"]
+    assert {e["mix"] for e in sac} == {"schedule:288", "empty"}
+    assert all(e["seeds"] == [0, 1] and e["total_cost_usd"]["n"] == 2 for e in sac)
+    assert all(e["effective_gamma"] == pytest.approx(0.891) for e in sac)
+    assert {e["method"] for e in board["entries"]} >= {"schedule", "min-action (floor)", "bc"}
+    assert len(summary["figures"]) == 5 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
+    assert "| sb1-summer | sac |" in (tmp_path / "board" / "leaderboard.md").read_text()
+
+
+def test_report_refuses_a_directory_that_is_not_a_study(tmp_path):
+    with pytest.raises(ValueError, match="not a study results directory"):
+        report(tmp_path, tmp_path / "out")
+    with pytest.raises(SystemExit) as e:
+        main(["study", "report", str(tmp_path), "--out", str(tmp_path / "o")])
+    assert e.value.code == 2
+
+
+def test_ray_backend(tiny_datasets, tmp_path):
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'sbdata[ray]')")
+    spec = write(tmp_path, TINY_SPEC.replace("seeds = [0, 1]", "seeds = [0]"))
+    result = run_study(spec, tmp_path / "ray", workers=2, backend="ray", progress=False)
+    assert result["done"] == 3 and not result["failed"]
