@@ -209,3 +209,13 @@ def observation_bounds(kind: str, n_zones: int) -> tuple[np.ndarray, np.ndarray]
         elif name == "num_occupants":
             low[i], high[i] = -1.0, 1e4
     return low.astype(np.float32), high.astype(np.float32)
+
+
+def fourier_from_sbsim(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+    """Fourier-set observations (..., 61) from sbsim-set ones (..., 53) and their UTC times (...)."""
+    obs = np.asarray(obs)
+    if obs.shape[-1] != len(SBSIM_NAMES):
+        raise ValueError(f"expected {len(SBSIM_NAMES)} sbsim features, got {obs.shape[-1]}")
+    flat_t = np.asarray(t_utc, np.float64).reshape(-1)
+    time = _time_features(flat_t, 4, 2).reshape(*obs.shape[:-1], 12)
+    return np.concatenate([obs[..., :46], time, obs[..., 50:]], axis=-1).astype(np.float32)

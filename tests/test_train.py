@@ -188,3 +188,16 @@ def test_corrupt_checkpoint_is_reported_before_training(tiny_datasets, tmp_path)
     with pytest.raises(TrainingError, match="cannot be resumed"):
         train_sac(cfg, tmp_path / "r")
     assert (tmp_path / "r" / "metrics.jsonl").read_text() == before
+
+
+def test_fourier_observations_take_a_prefilled_buffer(tiny_datasets, tmp_path):
+    """Datasets hold sbsim's 53 features; a 61-feature run gets them converted exactly from the clock."""
+    from sbdata.env import make_config
+
+    cfg = sac_config(env={**TINY_ENV, "observation": "fourier"}, iterations=1)
+    env = SB1Env(**cfg.env)
+    buffer, _ = initial_buffer(cfg, env)
+    assert buffer.episodes[0].observations.shape[1] == 61
+    summary = train_sac(cfg, tmp_path / "f")
+    assert summary["last"]["total_cost_usd"] > 0
+    assert make_config(**cfg.env).observation == "fourier"

@@ -17,6 +17,7 @@ import numpy as np
 from sbdata.datasets import DatasetError, catalogue, read_episodes
 from sbdata.datasets.recipes import parse_id
 
+STEP_S = 300.0
 _ITEM = re.compile(r"^\s*(?P<name>[A-Za-z0-9_/.-]+)\s*:\s*(?P<amount>[0-9]*\.?[0-9]+(?:[eE][-+]?[0-9]+)?)\s*$")
 
 
@@ -96,6 +97,21 @@ class Piece:
     actions: np.ndarray  # (n, 2) float32
     rewards: np.ndarray  # (n,) float64
     terminated: bool
+    times_utc: np.ndarray  # (n+1,) UTC epoch seconds of each observation
+
+    def with_observation(self, kind: str) -> Piece:
+        """The same transitions with observations of set `kind` (datasets store sbsim's 53 features).
+
+        The Fourier set differs only in its time features, which the observation times give exactly.
+        """
+        if kind == "sbsim":
+            return self
+        from sbdata.observations import fourier_from_sbsim
+
+        obs = fourier_from_sbsim(self.observations, self.times_utc)
+        return Piece(
+            self.dataset_id, self.episode_seed, obs, self.actions, self.rewards, self.terminated, self.times_utc
+        )
 
     @property
     def transitions(self) -> int:
@@ -113,7 +129,7 @@ class Piece:
         return Episode(obs, np.vstack([act, np.zeros_like(act[:1])]), np.vstack([rew, np.zeros_like(rew[:1])]), False)
 
 
-def select(sources: list[Source], seed: int) -> list[Piece]:
+def select(sources: list[Source], seed: int, observation: str = "sbsim") -> list[Piece]:
     """Exactly each source's count of transitions (see the module docstring), drawn with `seed`."""
     rng = np.random.default_rng(seed)
     out: list[Piece] = []
@@ -130,6 +146,7 @@ def select(sources: list[Source], seed: int) -> list[Piece]:
             raise BufferSpecError(
                 f"buffer source {src.dataset_id} holds {available:,} transitions; {src.transitions:,} were asked for"
             )
+        times = eps.infos["time_utc"]  # row 0 is the reset (0); row k the end of step k
         order = rng.permutation(eps.n_episodes)
         full, rest = divmod(src.transitions, steps)
         picks = [(int(i), steps) for i in order[:full]] + ([(int(order[full]), rest)] if rest else [])
@@ -142,6 +159,7 @@ def select(sources: list[Source], seed: int) -> list[Piece]:
                     actions=eps.actions[i, :n],
                     rewards=eps.rewards[i, :n],
                     terminated=bool(eps.terminations[i, n - 1]),
-                )
+                    times_utc=np.concatenate([[times[i, 1] - STEP_S], times[i, 1:]])[: n + 1],
+                ).with_observation(observation)
             )
     return out

@@ -95,7 +95,7 @@ def dataset_buffer(cfg: OfflineTrainConfig):
     sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
     if not sources or sum(s.transitions for s in sources) == 0:
         raise TrainingError("offline training needs a non-empty dataset mix")
-    pieces = select(sources, cfg.seed)
+    pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
     buffer = ReplayBuffer(InfiniteBuffer(), episodes=[p.to_d3rlpy() for p in pieces])
     return buffer, {s.dataset_id: s.transitions for s in sources}
 

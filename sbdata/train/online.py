@@ -106,7 +106,7 @@ def initial_buffer(cfg: SACTrainConfig, env):
 
     sources = parse_mix(cfg.buffer, cfg.scenario)
     check_capacity(sources, cfg.buffer_capacity)
-    pieces = select(sources, cfg.seed)
+    pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
     buffer = ReplayBuffer(FIFOBuffer(cfg.buffer_capacity), env=env)
     for p in pieces:
         buffer.append_episode(p.to_d3rlpy())
