@@ -94,7 +94,11 @@ def merge(records: list[dict]) -> list[dict]:
                 "sbdata_version": rs[0]["sbdata_version"],
             }
         )
-        baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"])
+        if "water_bounds_k" not in run["params"]:  # the floor of the scenario's own action space
+            baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"])
+    for rs in groups.values():
+        s0 = rs[0]["summary"]
+        baselines.setdefault(rs[0]["run"]["scenario"], (s0["floor_usd"], s0["schedule_usd"]))
     for scenario, (floor, sched) in sorted(baselines.items()):
         for name, cost in (("schedule", sched), ("min-action (floor)", floor)):
             entries.append({"method": name, "scenario": scenario, "algorithm": "rule", "deterministic_cost_usd": cost})
