@@ -145,6 +145,15 @@ def schedule_fraction(mix: str | None) -> float | None:
     )
 
 
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
     """The study's figures as PNGs under `out`."""
     import matplotlib
@@ -174,10 +183,7 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         ax.set_ylim(lo, max(means + [sched]) + 0.5)
         ax.set_title(f"{scenario}: cost per method (mean ± 95% CI)")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        paths.append(out / f"{tag}-cost-per-method.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"{tag}-cost-per-method.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
         steps = (
@@ -195,10 +201,7 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         ax.set_xticks(range(1, len(steps)), [s[0] for s in steps[1:]], rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("daily cost ($): step from the previous bar")
         ax.set_title(f"{scenario}: gap decomposition from schedule to floor")
-        fig.tight_layout()
-        paths.append(out / f"{tag}-gap-decomposition.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"{tag}-gap-decomposition.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
         rs = [r for r in records if r["run"]["scenario"] == scenario]
@@ -214,10 +217,7 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         ax.set_xticks(range(len(es)), names, rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("converged cost per seed ($)")
         ax.set_title(f"{scenario}: configurations (o: γ_eff < 0.95, s: otherwise)")
-        fig.tight_layout()
-        paths.append(out / f"{tag}-ablation-scatter.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"{tag}-ablation-scatter.png"))
 
         fig, ax = plt.subplots(figsize=(6, 4))
         for e in es:
@@ -231,10 +231,7 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         ax.set_ylabel("converged cost ($)")
         ax.set_title(f"{scenario}: cost against schedule share")
         ax.legend(fontsize=6)
-        fig.tight_layout()
-        paths.append(out / f"{tag}-schedule-fraction.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"{tag}-schedule-fraction.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
         for e in es:
@@ -250,10 +247,7 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         ax.set_ylabel("evaluation cost ($)")
         ax.set_title(f"{scenario}: learning curves (mean over seeds)")
         ax.legend(fontsize=6)
-        fig.tight_layout()
-        paths.append(out / f"{tag}-learning-curves.png")
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
     return paths
 
 
