@@ -165,5 +165,5 @@ def _run_queries(times: np.ndarray, dt: float, cfg: OccupancyConfig, n_zones: in
             u = buffer[rows, np.clip(index, 0, buffer.shape[1] - 1)]
             work = np.where(draws, np.where(work, ~(u < p_d), u < p_a), work)
             used += n_draws
-        out[:, j] = work.reshape(b, n_zones, per).sum(axis=2)
+        out[:, j] = work if per == 1 else work.reshape(b, n_zones, per).sum(axis=2)
     return out
