@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from sbdata.sim.config import OccupancyConfig
-from sbdata.sim.occupancy import new_occupancy, query
+from sbdata.sim.occupancy import occupancy_trace
 from sbdata.sim.reference import REFERENCE_KEYS, compare, load_run, replay_run, sbsim_spread
 
 from .conftest import REFERENCE, WEATHER_DIR
@@ -173,13 +173,8 @@ def test_occupancy_draw_for_draw(reference_dir):
     """sbsim's RandomState(17321) occupancy with two queries per step, reproduced exactly."""
     theirs = run("R1_summer_min_action").arrays
     cfg = OccupancyConfig()
-    state = new_occupancy(cfg, 126, [cfg.seed])
-    t0 = theirs["t_start"][0]
-    query(state, np.array([t0 - 300.0]), cfg, 300.0)
-    obs, rew = [], []
-    for t in theirs["t_start"]:
-        obs.append(query(state, np.array([t]), cfg, 300.0)[0])
-        rew.append(query(state, np.array([t + 300.0]), cfg, 300.0)[0])
-    np.testing.assert_array_equal(np.array(obs), theirs["occupancy_obs"])
-    np.testing.assert_array_equal(np.array(rew), theirs["occupancy_reward"])
-    assert np.array(rew).sum(axis=1).max() == 126
+    t = np.append(theirs["t_start"], theirs["t_start"][-1] + 300.0)[None, :]
+    obs, rew = occupancy_trace(t, 300.0, cfg, 126, [cfg.seed], double_query=True)
+    np.testing.assert_array_equal(obs[0, 1:], theirs["occupancy_obs"])
+    np.testing.assert_array_equal(rew[0], theirs["occupancy_reward"])
+    assert rew[0].sum(axis=1).max() == 126

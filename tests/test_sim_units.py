@@ -11,7 +11,7 @@ from sbdata.sim import devices
 from sbdata.sim.config import HvacConfig
 from sbdata.sim.errors import FloorPlanError, SetpointError, WaterBelowOutsideError, WeatherError
 from sbdata.sim.floorplan import load_plan, preprocess_plan
-from sbdata.sim.occupancy import new_occupancy, query
+from sbdata.sim.occupancy import occupancy_trace
 from sbdata.sim.physics import Physics
 from sbdata.sim.shuffle import build_shuffle_table, shuffle_room_air
 from sbdata.sim.simulator import make_building, reset, step
@@ -189,12 +189,11 @@ def test_occupancy_is_deterministic_and_peaks_near_125():
     from sbdata.sim.config import OccupancyConfig
 
     cfg = OccupancyConfig()
-    state = new_occupancy(cfg, 126, [cfg.seed])
-    peak = 0.0
-    t = SB1_START_UTC - 300
-    for _ in range(288 * 2):
-        peak = max(peak, query(state, np.array([t]), cfg, 300.0).sum())
-        t += 150  # two queries per 300 s step
+    t = (SB1_START_UTC + 300.0 * np.arange(289))[None, :]
+    obs, rew = occupancy_trace(t, 300.0, cfg, 126, [cfg.seed], double_query=True)
+    again = occupancy_trace(t, 300.0, cfg, 126, [cfg.seed], double_query=True)
+    np.testing.assert_array_equal(obs, again[0])
+    peak = rew[0].sum(axis=1).max()
     assert 120 <= peak <= 126
 
 

@@ -44,6 +44,14 @@ def local_fields(t_utc: np.ndarray, tz: str) -> dict[str, np.ndarray]:
     return {"hour": hour, "weekday": weekday, "month": month, "work_day": work, "seconds": seconds}
 
 
+def local_fields_of(t_utc: np.ndarray, tz: str) -> dict[str, np.ndarray]:
+    """`local_fields` of an array of any shape, computed once per distinct time."""
+    t = np.asarray(t_utc, np.float64)
+    unique, inverse = np.unique(t, return_inverse=True)
+    f = local_fields(unique, tz)
+    return {k: v[inverse].reshape(t.shape) for k, v in f.items()}
+
+
 def iso_utc(t: float) -> str:
     """ISO 8601 UTC string of an epoch second."""
     return datetime.fromtimestamp(float(t), UTC).isoformat()

@@ -15,7 +15,7 @@ import numpy as np
 from sbdata.sim import tariffs
 from sbdata.sim.clock import local_fields
 from sbdata.sim.config import OccupancyConfig, ScheduleConfig
-from sbdata.sim.occupancy import event_probability
+from sbdata.sim.occupancy import occupancy_trace
 from sbdata.sim.physics import Physics
 from sbdata.sim.schedule import comfort_mode, temperature_window
 from sbdata.sim.weather import Weather
@@ -53,13 +53,6 @@ class Exogenous:
             v[index] = getattr(other, k)
 
 
-def _fields(t: np.ndarray, tz: str) -> dict[str, np.ndarray]:
-    """`local_fields` of a (B, M) array of times, computed once per distinct time."""
-    unique, inverse = np.unique(t, return_inverse=True)
-    f = local_fields(unique, tz)
-    return {k: v[inverse].reshape(t.shape) for k, v in f.items()}
-
-
 def exogenous(
     start_utc: np.ndarray,
     n_steps: int,
@@ -80,7 +73,7 @@ def exogenous(
     comfort_u = comfort_mode(u, schedule)
     heat_u, cool_u = temperature_window(comfort_u, schedule)
     soon_u = comfort_mode(u + COMFORT_SOON_S, schedule)
-    f = _fields(u, "UTC" if physics.utc_tariff_clock else schedule.time_zone)
+    f = local_fields(u, "UTC" if physics.utc_tariff_clock else schedule.time_zone)
     price_e_u = tariffs.electricity_usd_per_j(f["hour"], f["work_day"])
     price_g_u = tariffs.gas_usd_per_j(f["month"])
     co2_e_u = tariffs.electricity_co2_kg_per_j(f["hour"])
@@ -100,70 +93,3 @@ def exogenous(
         occupancy_obs=obs,
         occupancy_reward=rew,
     )
-
-
-def occupancy_trace(
-    t: np.ndarray,
-    dt: float,
-    cfg: OccupancyConfig,
-    n_zones: int,
-    seeds: list[int],
-    double_query: bool,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Occupants per zone for the observation and the reward of every step; (B, N+1, Z), (B, N, Z) uint8.
-
-    t: (B, N+1) step times. With `double_query` (sbsim) the queries run at t_0 - dt (reset), then
-    t_k (observation) and t_{k+1} (reward) for each step; otherwise only t_{k+1}, reported by both.
-    Each building has its own `numpy.random.RandomState(seed)`; draws follow sbsim's order.
-    """
-    b, n1 = t.shape
-    n = n1 - 1
-    if len(seeds) != b:
-        raise ValueError(f"need one occupancy seed per episode: got {len(seeds)} for {b}")
-    if double_query:
-        times = np.concatenate([t[:, :1] - dt, np.repeat(t[:, :-1], 2, axis=1)], axis=1)
-        times[:, 2::2] = t[:, 1:]
-    else:
-        times = t[:, 1:]
-    counts = _run_queries(times, dt, cfg, n_zones, seeds)
-    if double_query:
-        obs = np.concatenate([counts[:, :1], counts[:, 1::2]], axis=1)
-        return obs, counts[:, 2::2]
-    obs = np.concatenate([np.zeros((b, 1, n_zones), np.uint8), counts], axis=1)
-    return obs[:, : n + 1], counts
-
-
-def _run_queries(times: np.ndarray, dt: float, cfg: OccupancyConfig, n_zones: int, seeds: list[int]) -> np.ndarray:
-    """Occupants per zone after each query (B, Q, Z) uint8; vectorised over buildings, draw for draw."""
-    b, q = times.shape
-    per = cfg.occupants_per_zone
-    f = _fields(times, cfg.time_zone)
-    work_day, hour = f["work_day"], f["hour"]
-    arriving = work_day & (hour >= cfg.earliest_arrival_hour) & (hour <= cfg.latest_arrival_hour)
-    leaving = work_day & (hour >= cfg.earliest_departure_hour)
-    p_a = event_probability(cfg.earliest_arrival_hour, cfg.latest_arrival_hour, dt)
-    p_d = event_probability(cfg.earliest_departure_hour, cfg.latest_departure_hour, dt)
-    rngs = [np.random.RandomState(s) for s in seeds]
-    chunk = 64 * n_zones * per
-    buffer = np.stack([r.random_sample(chunk) for r in rngs])
-    used = np.zeros(b, np.int64)
-    work = np.zeros((b, n_zones * per), bool)
-    out = np.zeros((b, q, n_zones), np.uint8)
-    rows = np.arange(b)[:, None]
-    for j in range(q):
-        off = ~work_day[:, j]
-        if off.any():
-            work[off] = False
-        arr, lea = arriving[:, j], leaving[:, j]
-        if arr.any() or lea.any():
-            draws = (~work & arr[:, None]) | (work & lea[:, None])
-            n_draws = draws.sum(axis=1)
-            if (used + n_draws > buffer.shape[1]).any():
-                # A RandomState's stream is the same however it is split into calls: drawing ahead is exact.
-                buffer = np.concatenate([buffer, np.stack([r.random_sample(chunk) for r in rngs])], axis=1)
-            index = used[:, None] + np.cumsum(draws, axis=1) - 1
-            u = buffer[rows, np.clip(index, 0, buffer.shape[1] - 1)]
-            work = np.where(draws, np.where(work, ~(u < p_d), u < p_a), work)
-            used += n_draws
-        out[:, j] = work if per == 1 else work.reshape(b, n_zones, per).sum(axis=2)
-    return out
