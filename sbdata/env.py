@@ -168,7 +168,6 @@ class EnvCore:
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.state: SimState | None = None
-        self.last_obs: np.ndarray | None = None
 
     # --- actions -----------------------------------------------------------------------------
 
@@ -188,9 +187,9 @@ class EnvCore:
 
     # --- reset and step ----------------------------------------------------------------------
 
-    def fresh(self, seeds: list[int]) -> SimState:
-        """New states for len(seeds) episodes; each seed drives that episode's occupants and shuffle."""
-        return reset(
+    def reset(self, seeds: list[int]) -> np.ndarray:
+        """New episodes, one per seed (it drives that episode's occupants and shuffle); their observations."""
+        s = self.state = reset(
             self.building,
             self.scenario.start_utc,
             len(seeds),
@@ -199,31 +198,22 @@ class EnvCore:
             n_steps=self.n_steps,
             occupancy_seeds=seeds,
         )
-
-    def reset(self, seeds: list[int]) -> np.ndarray:
-        self.state = self.fresh(seeds)
-        self.last_obs = self._reset_obs(self.state, np.arange(self.batch))
-        return self.last_obs
-
-    def _reset_obs(self, s: SimState, rows: np.ndarray) -> np.ndarray:
-        b = len(rows)
-        hv = self.building.hvac
-        k = s.k[rows]
+        b, hv = self.batch, self.building.hvac
         r = Readings(
-            t_utc=s.exo.t[rows, k],
-            outside_k=s.exo.outside_k[rows, k],
+            t_utc=s.exo.t[:, 0],
+            outside_k=s.exo.outside_k[:, 0],
             ahu_flow=np.zeros(b),
             ahu_max_flow=hv.ahu_max_air_flow,
-            air_setpoint_k=s.air_setpoint[rows],
+            air_setpoint_k=s.air_setpoint,
             cooling_setpoint_k=hv.ahu_cooling_setpoint_k,
-            water_setpoint_k=s.water_setpoint[rows],
-            water_sensor_k=s.water_sensor[rows],
+            water_setpoint_k=s.water_setpoint,
+            water_sensor_k=s.water_sensor,
             heating_requests=np.zeros(b),
             damper=np.full((b, self.building.n_zones), 0.1),
-            zone_sensor_k=s.zone_sensor[rows],
-            comfort_now=s.exo.comfort[rows, k],
-            comfort_soon=s.exo.comfort_soon[rows, k],
-            occupants=s.exo.occupancy_obs[rows, k].sum(axis=1).astype(np.float64),
+            zone_sensor_k=s.zone_sensor,
+            comfort_now=s.exo.comfort[:, 0],
+            comfort_soon=s.exo.comfort_soon[:, 0],
+            occupants=s.exo.occupancy_obs[:, 0].sum(axis=1).astype(np.float64),
             occupancy_normalization=self.config.occupancy_normalization,
         )
         return observe(r, self.config.observation)
@@ -295,7 +285,6 @@ class EnvCore:
             "time_utc": out["t_end"],
             "step": np.full(self.batch, float(k0)),
         }
-        self.last_obs = obs
         return obs, out["reward"].astype(np.float64), k >= self.n_steps, info
 
 

@@ -43,15 +43,6 @@ class Exogenous:
     def n_steps(self) -> int:
         return self.price_e.shape[1]
 
-    def rows(self, index: np.ndarray) -> Exogenous:
-        """The episodes `index` (an int array or mask over B)."""
-        return Exogenous(**{k: v[index] for k, v in vars(self).items()})
-
-    def set_rows(self, index: np.ndarray, other: Exogenous) -> None:
-        """Overwrite episodes `index` with `other`'s (same N)."""
-        for k, v in vars(self).items():
-            v[index] = getattr(other, k)
-
 
 def exogenous(
     start_utc: np.ndarray,

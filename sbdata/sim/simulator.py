@@ -33,7 +33,10 @@ from sbdata.sim.weather import Weather
 from sbdata.sim.zone_model import ZoneModel, ZoneParams
 
 ThermalModel = GridModel | ZoneModel
-ALL_MODES = np.array([devices.OFF, devices.HEAT, devices.COOL, devices.PASSIVE_COOL])
+# Damper and valve of each thermostat mode, indexed by mode (OFF, HEAT, COOL, PASSIVE_COOL = 0..3).
+DAMPER_BY_MODE, VALVE_BY_MODE = devices.vav_settings(
+    np.array([devices.OFF, devices.HEAT, devices.COOL, devices.PASSIVE_COOL])
+)
 
 # Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
 WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
@@ -265,16 +268,15 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     # Every VAV is in one of four modes, so its settings and discharge are looked up from (B, 4) tables
     # computed with the same functions (and so the same numbers) as per-zone arrays would be.
     mode_index = state.mode.astype(np.intp)
-    damper_by_mode, valve_by_mode = devices.vav_settings(ALL_MODES)
-    damper, valve = damper_by_mode[mode_index], valve_by_mode[mode_index]
+    damper, valve = DAMPER_BY_MODE[mode_index], VALVE_BY_MODE[mode_index]
     state.water_setpoint, state.air_setpoint = water_k, air_k
 
     # Execute: AHU supply air, solve, shuffle, VAV outputs.
     t_rec0 = th.recirculation(state.temp, t_inf0)
     t_mix0, t_sa0 = devices.ahu_supply_air(t_rec0, t_inf0, air_k, hv)
     discharge_by_mode = devices.vav_discharge(
-        np.broadcast_to(damper_by_mode, (batch, 4)),
-        np.broadcast_to(valve_by_mode, (batch, 4)),
+        np.broadcast_to(DAMPER_BY_MODE, (batch, 4)),
+        np.broadcast_to(VALVE_BY_MODE, (batch, 4)),
         t_sa0,
         water_k,
         hv,

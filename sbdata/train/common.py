@@ -9,13 +9,30 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.env import EnvConfig, make_config
+from sbdata.env import ENV_DISCOUNT, EnvConfig, make_config
 from sbdata.evaluate import DayTotals, run_episodes
 from sbdata.policies import make_policy
 
 
 class TrainingError(ValueError):
     """A bad training config, run directory or checkpoint; the message names it."""
+
+
+def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
+    """The checks every trainer config shares: the discount coupling, gamma, and counts >= 1."""
+    if cfg.env_discount not in ("coupled", "ignore"):
+        raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {cfg.env_discount!r}")
+    if not 0.0 < cfg.gamma <= 1.0:
+        raise TrainingError(f"gamma must be in (0, 1], got {cfg.gamma}")
+    for name in whole_numbers:
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
+
+
+def effective_gamma(gamma: float, env_discount: str) -> float:
+    """The discount in the TD target: gamma x the env's 0.9 when coupled (sbsim + TF-Agents), else gamma."""
+    return gamma * (ENV_DISCOUNT if env_discount == "coupled" else 1.0)
 
 
 def quiet_d3rlpy() -> None:
@@ -41,18 +58,24 @@ def evaluate_actor(config: EnvConfig, act, seed: int) -> DayTotals:
     return run_episodes(config, lambda obs, t: np.asarray(act(obs), np.float64), [seed])[0]
 
 
-def measure_floor(config: EnvConfig, seed: int) -> dict:
-    """The scenario's floor (min-action) and schedule days on the evaluation seed."""
-    sc = config.resolve()
+def reference_days(run: RunDir, config: EnvConfig, seed: int) -> dict:
+    """The scenario's floor (min-action) and schedule days on the evaluation seed, measured once per run
+    directory (`reference.json`)."""
+    path = run.path / "reference.json"
+    if path.exists():
+        return json.loads(path.read_text())
     from sbdata.floor import utc_offset_hours
     from sbdata.policies import Bounds
 
+    sc = config.resolve()
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
     floor = run_episodes(config, make_policy("min-action", bounds), [seed])[0]
     sched = run_episodes(config, make_policy("schedule", bounds, utc_offset_h=utc_offset_hours(sc.start_utc)), [seed])[
         0
     ]
-    return {"floor": floor.to_dict(), "schedule": sched.to_dict()}
+    reference = {"floor": floor.to_dict(), "schedule": sched.to_dict()}
+    path.write_text(json.dumps(reference, indent=2) + "\n")
+    return reference
 
 
 def eval_record(day: DayTotals, reference: dict) -> dict:

@@ -17,13 +17,15 @@ from sbdata.train.common import (
     RunDir,
     TrainingError,
     asdict_json,
+    check_config,
     converged,
+    effective_gamma,
     eval_config,
     eval_record,
     evaluate_actor,
     mean_losses,
-    measure_floor,
     quiet_d3rlpy,
+    reference_days,
     set_threads,
 )
 
@@ -52,16 +54,11 @@ class OfflineTrainConfig:
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
             raise TrainingError(f"unknown offline algorithm {self.algorithm!r}: choose from {', '.join(ALGORITHMS)}")
-        if self.env_discount not in ("coupled", "ignore"):
-            raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {self.env_discount!r}")
-        for name in ("updates", "batch_size", "eval_every"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
+        check_config(self, ("updates", "batch_size", "eval_every"))
 
     @property
     def effective_gamma(self) -> float:
-        return self.gamma * (0.9 if self.env_discount == "coupled" else 1.0)
+        return effective_gamma(self.gamma, self.env_discount)
 
 
 def build_algo(cfg: OfflineTrainConfig):
@@ -116,7 +113,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
-    reference = measure_floor(env_cfg, scenario.evaluation_seed)
+    reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
     run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})
     losses: list[dict] = []

@@ -20,19 +20,21 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.env import ENV_DISCOUNT, SB1Env
+from sbdata.env import SB1Env
 from sbdata.train.buffers import check_capacity, parse_mix, select
 from sbdata.train.common import (
     RunDir,
     TrainingError,
     asdict_json,
+    check_config,
     converged,
+    effective_gamma,
     eval_config,
     eval_record,
     evaluate_actor,
     mean_losses,
-    measure_floor,
     quiet_d3rlpy,
+    reference_days,
     set_threads,
 )
 
@@ -62,21 +64,16 @@ class SACTrainConfig:
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
-        if self.env_discount not in ("coupled", "ignore"):
-            raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {self.env_discount!r}")
-        for name in ("iterations", "collect_steps", "batch_size", "buffer_capacity", "eval_every", "checkpoint_every"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise TrainingError(f"gamma must be in (0, 1], got {self.gamma}")
+        check_config(
+            self, ("iterations", "collect_steps", "batch_size", "buffer_capacity", "eval_every", "checkpoint_every")
+        )
         if self.learning_rate <= 0 or not 0 < self.tau <= 1:
             raise TrainingError("learning_rate must be > 0 and tau in (0, 1]")
 
     @property
     def effective_gamma(self) -> float:
         """The discount in the TD target."""
-        return self.gamma * (ENV_DISCOUNT if self.env_discount == "coupled" else 1.0)
+        return effective_gamma(self.gamma, self.env_discount)
 
 
 def _build_sac(cfg: SACTrainConfig, env):
@@ -191,16 +188,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     d3rlpy.seed(cfg.seed)
     sac = _build_sac(cfg, env)
     buffer, counts = initial_buffer(cfg, env)
-    reference_path = run.path / "reference.json"
-    if reference_path.exists():
-        import json
-
-        reference = json.loads(reference_path.read_text())
-    else:
-        import json
-
-        reference = measure_floor(env_cfg, scenario.evaluation_seed)
-        reference_path.write_text(json.dumps(reference, indent=2) + "\n")
+    reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     rng = np.random.default_rng(cfg.seed)
     start = 0
     if run.checkpoint.exists():
