@@ -108,7 +108,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
             np.savez_compressed(
                 out_dir / "reset" / f"{sc.reset_key()}.npz", nodes=model.field_to_nodes(fit_start[1])[0]
             )
-        zone_building = build_building_with(sc, params)
+        zone_building = build_building(sc, fidelity="zone", zone_params=params)
         for i, (label, initial, traj) in enumerate(days):
             init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
             zone_run = closed_loop(zone_building, sc.start_utc, init, fit_policies(), sc.n_steps)
@@ -134,13 +134,3 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
     report["wall_time_s"] = time.perf_counter() - clock
     (out_dir / "zone" / f"{scenarios[0].plan_key()}-report.json").write_text(json.dumps(report, indent=2) + "\n")
     return report
-
-
-def build_building_with(scenario: Scenario, params) -> Building:
-    """The scenario's zone-fidelity building with `params` (before they are installed anywhere)."""
-    from sbdata.sim.physics import Physics
-    from sbdata.sim.simulator import make_building
-
-    return make_building(
-        scenario.plan(), scenario.weather(), Physics.named(scenario.physics), fidelity="zone", zone_params=params
-    )

@@ -153,11 +153,13 @@ def _plan(scenario: Scenario) -> np.ndarray:
     return scenario.plan()
 
 
-def build(scenario: Scenario, fidelity: str = "zone", physics: Physics | None = None) -> Building:
-    """The scenario's building at `fidelity` ("zone" or "grid")."""
+def build(
+    scenario: Scenario, fidelity: str = "zone", physics: Physics | None = None, zone_params: ZoneParams | None = None
+) -> Building:
+    """The scenario's building at `fidelity` ("zone" or "grid"); `zone_params` overrides the installed network."""
     physics = physics or Physics.named(scenario.physics)
-    params = None
-    if fidelity == "zone":
+    params = zone_params
+    if fidelity == "zone" and params is None:
         path = zone_params_path(scenario)
         if path is None:
             raise ScenarioError(
