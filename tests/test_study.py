@@ -43,6 +43,9 @@ total = 300
 """
 
 
+BC = 'algorithm = "bc"'
+
+
 def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
     path = tmp_path / name
     path.write_text(text)
@@ -64,6 +67,9 @@ def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
         (lambda s: s.replace("iterations = 2", "iterations = 0"), "iterations must be"),
         (lambda s: s.replace('name = "bc"', 'name = "sac"'), "used twice"),
         (lambda s: s.replace("[budget]", "[budget]\nepochs = 3"), r"\[budget\]: unknown key"),
+        (lambda s: s.replace(BC, BC + '\nscenarios = ["sb1-winter"]'), "not one of the study"),
+        (lambda s: s.replace(BC, BC + "\nbudget = { epochs = 3 }"), r"#2 budget: unknown key"),
+        (lambda s: s.replace(BC, BC + "\nbudget = { iterations = -1 }"), "iterations must be"),
     ],
 )
 def test_bad_specs_are_rejected_naming_the_key(tmp_path, edit, message):
@@ -85,6 +91,18 @@ def test_grid_expansion(tmp_path):
     assert len(runs) == 2 * 2 * 2 + 2  # sac: 2 buffers x 2 discounts x 2 seeds; bc: 2 seeds
     assert len({r.run_id for r in runs}) == len(runs)
     assert {r.params["env_discount"] for r in runs if r.algorithm == "sac"} == {"coupled", "ignore"}
+
+
+def test_methods_narrow_scenarios_and_override_the_budget(tmp_path):
+    text = TINY_SPEC.replace('["sb1-summer"]', '["sb1-summer", "sb1-winter"]').replace(
+        'algorithm = "bc"', 'algorithm = "bc"\nscenarios = ["sb1-winter"]\nbudget = { offline_updates = 9 }'
+    )
+    runs = read_spec(write(tmp_path, text)).runs()
+    bc = [r for r in runs if r.algorithm == "bc"]
+    sac = [r for r in runs if r.algorithm == "sac"]
+    assert {r.scenario for r in bc} == {"sb1-winter"} and {r.scenario for r in sac} == {"sb1-summer", "sb1-winter"}
+    assert {r.budget["offline_updates"] for r in bc} == {9} and {r.budget["offline_updates"] for r in sac} == {4}
+    assert all(r.budget["iterations"] == 2 for r in runs)
 
 
 @pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix"])

@@ -16,6 +16,12 @@
     buffer = ["schedule:1440"]          # a list is a grid axis
     env_discount = ["coupled", "ignore"]
     [[methods]]
+    name = "sac-long"        # a method may narrow the scenarios and override budget keys
+    algorithm = "sac"
+    buffer = "empty"
+    scenarios = ["sb1-summer"]
+    budget = { iterations = 400 }
+    [[methods]]
     name = "cql"
     algorithm = "cql"
     dataset = ["schedule:0.5,random:0.5"]
@@ -23,7 +29,8 @@
 
 Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, observation,
 reward_weights, water_bounds_k; offline: dataset, total, env_discount, gamma, observation,
-reward_weights. A key a method cannot take, or an unknown key anywhere, is an error that names it.
+reward_weights; every method: scenarios (a subset of the study's), budget (overrides). A key a method
+cannot take, or an unknown key anywhere, is an error that names it.
 """
 
 from __future__ import annotations
@@ -111,16 +118,18 @@ class StudySpec:
         """Every (method grid point, scenario, seed), in spec order."""
         out = []
         for m in self.methods:
-            axes = {k: _axis_values(k, v) for k, v in m.items() if k not in ("name", "algorithm")}
+            axes = {k: _axis_values(k, v) for k, v in m.items() if k not in METHOD_KEYS}
             keys = sorted(axes)
+            budget = {**self.budget, **m.get("budget", {})}
             for values in itertools.product(*(axes[k] for k in keys)):
                 params = dict(zip(keys, values, strict=True))
-                for scenario in self.scenarios:
+                for scenario in m.get("scenarios", self.scenarios):
                     for seed in self.seeds:
-                        out.append(RunSpec(m["name"], m["algorithm"], scenario, seed, params, self.env, self.budget))
+                        out.append(RunSpec(m["name"], m["algorithm"], scenario, seed, params, self.env, budget))
         return out
 
 
+METHOD_KEYS = {"name", "algorithm", "scenarios", "budget"}  # a method's keys that are not grid axes
 VECTOR_AXES = ("reward_weights", "water_bounds_k")  # one value is itself a list of numbers
 
 
@@ -135,6 +144,17 @@ def _check_keys(where: str, got: set, allowed: set) -> None:
     unknown = sorted(got - allowed)
     if unknown:
         raise StudySpecError(f"{where}: unknown key(s) {unknown}; allowed are {sorted(allowed)}")
+
+
+def _check_budget(where: str, budget) -> dict:
+    """A budget table's keys and values checked; returns it."""
+    if not isinstance(budget, dict):
+        raise StudySpecError(f"{where}: must be a table of {sorted(BUDGET_KEYS)}, got {budget!r}")
+    _check_keys(where, set(budget), BUDGET_KEYS)
+    for k, v in budget.items():
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise StudySpecError(f"{where}: {k} must be a whole number >= 1, got {v!r}")
+    return budget
 
 
 def read_spec(path: str | Path) -> StudySpec:
@@ -156,12 +176,7 @@ def read_spec(path: str | Path) -> StudySpec:
     seeds = raw["seeds"]
     if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise StudySpecError(f"{where}: seeds must be a non-empty list of whole numbers >= 0, got {seeds!r}")
-    budget = dict(DEFAULT_BUDGET)
-    _check_keys(f"{where} [budget]", set(raw.get("budget", {})), BUDGET_KEYS)
-    budget.update(raw.get("budget", {}))
-    for k, v in budget.items():
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise StudySpecError(f"{where} [budget]: {k} must be a whole number >= 1, got {v!r}")
+    budget = {**DEFAULT_BUDGET, **_check_budget(f"{where} [budget]", raw.get("budget", {}))}
     names = set()
     for i, m in enumerate(raw["methods"]):
         mwhere = f"{where} [[methods]] #{i + 1}"
@@ -171,10 +186,16 @@ def read_spec(path: str | Path) -> StudySpec:
             raise StudySpecError(f"{mwhere}: method name {m['name']!r} is used twice")
         names.add(m["name"])
         algo = m["algorithm"]
+        _check_budget(f"{mwhere} budget", m.get("budget", {}))
+        for sc in m.get("scenarios", []):
+            if sc not in raw["scenarios"]:
+                raise StudySpecError(f"{mwhere}: scenario {sc!r} is not one of the study's {raw['scenarios']}")
+        if "scenarios" in m and not m["scenarios"]:
+            raise StudySpecError(f"{mwhere}: scenarios, when given, must name at least one scenario")
         if algo == "sac":
-            _check_keys(f"{mwhere} (sac)", set(m) - {"name", "algorithm"}, SAC_AXES)
+            _check_keys(f"{mwhere} (sac)", set(m) - METHOD_KEYS, SAC_AXES)
         elif algo in ALGORITHMS:
-            _check_keys(f"{mwhere} ({algo})", set(m) - {"name", "algorithm"}, OFFLINE_AXES)
+            _check_keys(f"{mwhere} ({algo})", set(m) - METHOD_KEYS, OFFLINE_AXES)
             if "dataset" not in m:
                 raise StudySpecError(f"{mwhere}: offline method {algo!r} needs a dataset mix")
         else:
