@@ -69,7 +69,8 @@ class EnvConfig:
     """Everything that defines an environment. None keeps the scenario's value.
 
     water_bounds_k / air_bounds_k: native range (K) that actions -1..1 map onto. reward_weights:
-    (productivity, energy cost, carbon). observation: "sbsim" (53) or "fourier" (61).
+    (productivity, energy cost, carbon). reward_weights_unoccupied: time-adaptive weights for the
+    steps with nobody in the building (None: reward_weights at every step). observation: "sbsim" (53) or "fourier" (61).
     water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
     setpoint to the outdoor temperature, flagged in info["water_clipped"]).
     """
@@ -85,6 +86,7 @@ class EnvConfig:
     air_bounds_k: tuple[float, float] | None = None
     observation: str = "sbsim"
     reward_weights: tuple[float, float, float] | None = None
+    reward_weights_unoccupied: tuple[float, float, float] | None = None
     env_discount: float = ENV_DISCOUNT
     water_below_outside: str = "raise"
     occupancy_normalization: float = 125.0
@@ -138,8 +140,9 @@ def make_config(**kwargs) -> EnvConfig:
     unknown = sorted(set(kwargs) - names)
     if unknown:
         raise ScenarioError(f"unknown environment keywords {unknown}: allowed are {sorted(names)}")
-    if "reward_weights" in kwargs and kwargs["reward_weights"] is not None:
-        kwargs["reward_weights"] = tuple(float(w) for w in kwargs["reward_weights"])
+    for key in ("reward_weights", "reward_weights_unoccupied"):
+        if kwargs.get(key) is not None:
+            kwargs[key] = tuple(float(w) for w in kwargs[key])
     return EnvConfig(**kwargs)
 
 
@@ -150,12 +153,16 @@ class EnvCore:
         self.config = config
         self.scenario = config.resolve()
         building = build(self.scenario, config.fidelity)
-        if config.reward_weights is not None:
-            p, e, c = config.reward_weights
-            rc = dataclasses.replace(
-                building.reward, productivity_weight=p, energy_cost_weight=e, carbon_emission_weight=c
-            )
-            building = dataclasses.replace(building, reward=rc)
+        rc = building.reward
+        try:
+            if config.reward_weights is not None:
+                p, e, c = config.reward_weights
+                rc = dataclasses.replace(rc, productivity_weight=p, energy_cost_weight=e, carbon_emission_weight=c)
+            if config.reward_weights_unoccupied is not None:
+                rc = dataclasses.replace(rc, unoccupied_weights=config.reward_weights_unoccupied)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from exc
+        building = dataclasses.replace(building, reward=rc)
         self.building = building
         self.batch = batch
         self.n_steps = self.scenario.n_steps

@@ -91,6 +91,25 @@ def test_episode_truncates_and_info_is_complete(tiny_env):
         env.step(MIN)
 
 
+def test_time_adaptive_reward_weights_apply_only_when_nobody_is_in(tiny_env):
+    """Occupied steps keep the default 0.2/0.4/0.4; unoccupied steps use the unoccupied weights."""
+    plain, adaptive = SB1Env(**tiny_env), SB1Env(reward_weights_unoccupied=(0.0, 0.7, 0.3), **tiny_env)
+    plain.reset(seed=3)
+    adaptive.reset(seed=3)
+    seen = set()
+    for _ in range(288):
+        _, r0, *_, info = plain.step(MIN)
+        _, r1, *_, info1 = adaptive.step(MIN)
+        assert info1["C2"] == info["C2"] and info1["C3"] == info["C3"]
+        occupied = bool(info["occupants"] > 0)
+        seen.add(occupied)
+        want = r0 if occupied else -(0.7 * info["C2"] + 0.3 * info["C3"])
+        assert r1 == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert seen == {True, False}
+    with pytest.raises(ScenarioError, match="unoccupied reward weights"):
+        SB1Env(reward_weights_unoccupied=(0.0, -1.0, 0.3), **tiny_env)
+
+
 def test_unseeded_resets_follow_the_first_seed(tiny_env):
     env = SB1Env(**tiny_env)
     env.reset(seed=11)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 AIR_HEAT_CAPACITY = 1006.0  # J/kg/K
 WATER_HEAT_CAPACITY = 4180.0  # J/kg/K
 WATER_DENSITY = 1000.0  # kg/m3
@@ -84,7 +86,11 @@ class OccupancyConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """3C regret reward (spec §7). Weights need not sum to 1; the reward divides by their sum."""
+    """3C regret reward (spec §7). Weights need not sum to 1; the reward divides by their sum.
+
+    unoccupied_weights: time-adaptive, occupancy-dependent weights (productivity, energy cost, carbon)
+    for the steps at which nobody is in the building; None uses the same weights at every step.
+    """
 
     max_productivity_per_hour: float = 300.0  # $/person/h
     min_productivity_per_hour: float = 100.0
@@ -95,8 +101,10 @@ class RewardConfig:
     productivity_weight: float = 0.2
     energy_cost_weight: float = 0.4
     carbon_emission_weight: float = 0.4
+    unoccupied_weights: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         weights = (self.productivity_weight, self.energy_cost_weight, self.carbon_emission_weight)
-        if min(weights) < 0 or sum(weights) <= 0:
-            raise ValueError(f"reward weights must be >= 0 with a positive sum, got {weights}")
+        for name, w in (("reward weights", weights), ("unoccupied reward weights", self.unoccupied_weights)):
+            if w is not None and (len(w) != 3 or not all(np.isfinite(w)) or min(w) < 0 or sum(w) <= 0):
+                raise ValueError(f"{name} must be three finite numbers >= 0 with a positive sum, got {w}")

@@ -61,6 +61,16 @@ def _interval(values: list[float]) -> dict:
     return {"mean": mean, "ci95": half, "n": n}
 
 
+REWARD_COLOURS = {"default": "tab:blue", "weights": "tab:orange", "time-adaptive": "tab:green"}
+
+
+def reward_scheme(entry: dict) -> str:
+    """'time-adaptive' (unoccupied weights set), 'weights' (other fixed weights) or 'default'."""
+    if entry["params"].get("reward_weights_unoccupied") is not None:
+        return "time-adaptive"
+    return "weights" if entry["params"].get("reward_weights") is not None else "default"
+
+
 def merge(records: list[dict]) -> list[dict]:
     """One leaderboard entry per (method, scenario, grid point), plus the measured baselines."""
     groups: dict[str, list[dict]] = defaultdict(list)
@@ -211,12 +221,23 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
                 for r in rs
                 if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]
             ]
-            marker = "o" if e["effective_gamma"] < 0.95 else "s"
-            ax.scatter([i] * len(pts), pts, marker=marker, alpha=0.7)
+            colour = REWARD_COLOURS[reward_scheme(e)]
+            ax.scatter(
+                [i] * len(pts),
+                pts,
+                marker="o" if e["effective_gamma"] < 0.95 else "s",
+                facecolors=colour if e["params"].get("observation", "sbsim") == "sbsim" else "none",
+                edgecolors=colour,
+                alpha=0.8,
+            )
         ax.axhline(floor, color="k", ls="--")
         ax.set_xticks(range(len(es)), names, rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("converged cost per seed ($)")
-        ax.set_title(f"{scenario}: configurations (o: γ_eff < 0.95, s: otherwise)")
+        ax.set_title(
+            f"{scenario}: shape γ_eff (o < 0.95, s otherwise), fill observations (hollow: Fourier),\n"
+            "colour reward (blue default, orange fixed weights, green time-adaptive)",
+            fontsize=8,
+        )
         paths.append(_save(fig, out / f"{tag}-ablation-scatter.png"))
 
         fig, ax = plt.subplots(figsize=(6, 4))

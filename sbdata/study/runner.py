@@ -20,7 +20,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 import sbdata
-from sbdata.study.spec import RunSpec, StudySpec, StudySpecError, read_spec
+from sbdata.study.spec import ENV_AXES, RunSpec, StudySpec, StudySpecError, read_spec
 
 RETRIES = 1
 
@@ -31,7 +31,7 @@ def _config(run: RunSpec):
 
     env = dict(run.env)
     params = dict(run.params)
-    for key in ("observation", "reward_weights", "water_bounds_k"):
+    for key in ENV_AXES:
         if key in params:
             env[key] = params.pop(key)
     b = run.budget

@@ -28,9 +28,10 @@
     total = 50000
 
 Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, observation,
-reward_weights, water_bounds_k; offline: dataset, total, env_discount, gamma, observation,
-reward_weights; every method: scenarios (a subset of the study's), budget (overrides). A key a method
-cannot take, or an unknown key anywhere, is an error that names it.
+reward_weights, reward_weights_unoccupied, water_bounds_k; offline: dataset, total, env_discount, gamma,
+observation, reward_weights, reward_weights_unoccupied. Every method may also take scenarios (a subset
+of the study's) and budget (overrides). A key a method cannot take, or an unknown key anywhere, is an
+error that names it.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ BUDGET_KEYS = {
     "offline_eval_every",
     "batch_size",
 }
-ENV_AXES = {"observation", "reward_weights", "water_bounds_k"}
+ENV_AXES = {"observation", "reward_weights", "reward_weights_unoccupied", "water_bounds_k"}
 SAC_AXES = {"buffer", "env_discount", "gamma"} | ENV_AXES
 OFFLINE_AXES = {"dataset", "total", "env_discount", "gamma"} | ENV_AXES
 DEFAULT_BUDGET = {
@@ -130,7 +131,7 @@ class StudySpec:
 
 
 METHOD_KEYS = {"name", "algorithm", "scenarios", "budget"}  # a method's keys that are not grid axes
-VECTOR_AXES = ("reward_weights", "water_bounds_k")  # one value is itself a list of numbers
+VECTOR_AXES = ("reward_weights", "reward_weights_unoccupied", "water_bounds_k")  # one value is itself a list of numbers
 
 
 def _axis_values(key: str, value) -> list:

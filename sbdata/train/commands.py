@@ -17,6 +17,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["observation"] = args.observation
     if args.reward_weights:
         env["reward_weights"] = [float(w) for w in args.reward_weights]
+    if args.reward_weights_unoccupied:
+        env["reward_weights_unoccupied"] = [float(w) for w in args.reward_weights_unoccupied]
     if args.water_bounds:
         env["water_bounds_k"] = [float(v) for v in args.water_bounds]
     return env
@@ -32,6 +34,12 @@ def add_parser(commands) -> None:
         p.add_argument("--fidelity", default="zone", choices=("zone", "grid"))
         p.add_argument("--observation", default="sbsim", choices=("sbsim", "fourier"))
         p.add_argument("--reward-weights", nargs=3, metavar=("W_P", "W_E", "W_C"), help="productivity, cost, carbon")
+        p.add_argument(
+            "--reward-weights-unoccupied",
+            nargs=3,
+            metavar=("W_P", "W_E", "W_C"),
+            help="time-adaptive weights for the steps with nobody in the building",
+        )
         p.add_argument("--water-bounds", nargs=2, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K")
         p.add_argument("--gamma", type=float, default=0.99)
         p.add_argument(
