@@ -138,6 +138,15 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert {e["method"] for e in board["entries"]} >= {"schedule", "min-action (floor)", "bc"}
     assert len(summary["figures"]) == 5 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
     assert "| sb1-summer | sac |" in (tmp_path / "board" / "leaderboard.md").read_text()
+    # Table 2: schedule -> pre-filled -> empty -> floor, the two differences adding up to the whole gap.
+    rows = {r["component"].split(" (")[0]: r for r in board["gap_decomposition"]["sb1-summer"]}
+    pre, empty = (next(e for e in sac if e["mix"] == m)["total_cost_usd"]["mean"] for m in ("schedule:288", "empty"))
+    assert rows["SAC pre-filled"]["cost_usd"] == pre and rows["SAC empty buffer"]["cost_usd"] == empty
+    bias, residual = rows["- buffer bias"], rows["- residual"]
+    assert bias["cost_usd"] + residual["cost_usd"] == pytest.approx(sac[0]["floor_usd"] - pre)
+    if pre > sac[0]["floor_usd"]:
+        assert bias["share_of_gap_pct"] + residual["share_of_gap_pct"] == pytest.approx(100.0)
+    assert "Gap decomposition, sb1-summer" in (tmp_path / "board" / "leaderboard.md").read_text()
 
 
 def test_report_refuses_a_directory_that_is_not_a_study(tmp_path):

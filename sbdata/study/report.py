@@ -117,26 +117,97 @@ def merge(records: list[dict]) -> list[dict]:
     )
 
 
-def markdown(entries: list[dict]) -> str:
+def markdown(entries: list[dict], gaps: dict[str, list[dict]]) -> str:
     lines = [
-        "| scenario | method | mix | γ_eff | seeds | cost $ (mean ± 95% CI) | electricity $ | gas $ | CO2 kg "
+        "| scenario | method | mix | budget | γ_eff | seeds | cost $ (mean ± 95% CI) | electricity $ | gas $ | CO2 kg "
         "| comfort % | gap to floor | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in entries:
         if "deterministic_cost_usd" in e:
-            lines.append(f"| {e['scenario']} | {e['method']} | | | | {e['deterministic_cost_usd']:.2f} | | | | | | |")
+            lines.append(f"| {e['scenario']} | {e['method']} | | | | | {e['deterministic_cost_usd']:.2f} | | | | | | |")
             continue
         ci = e["total_cost_usd"]["ci95"]
         cost = f"{e['total_cost_usd']['mean']:.2f}" + (f" ± {ci:.2f}" if ci is not None else "")
         lines.append(
-            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {e['effective_gamma']:.3f} | "
+            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | {e['effective_gamma']:.3f} | "
             f"{len(e['seeds'])} | {cost} | "
             f"{e['electricity_cost_usd']['mean']:.2f} | {e['gas_cost_usd']['mean']:.3f} | {e['co2_kg']['mean']:.2f} | "
             f"{e['comfort_violation_pct']['mean']:.1f} | {e['gap_to_floor_pct']['mean']:+.2f}% | "
             f"{e['normalised_score']['mean']:.0f} |"
         )
+    for scenario, rows in gaps.items():
+        lines += ["", f"Gap decomposition, {scenario} (the paper's Table 2):", "", "| component | cost $ | % of gap |"]
+        lines.append("|---|---|---|")
+        for row in rows:
+            share = "" if row["share_of_gap_pct"] is None else f"{row['share_of_gap_pct']:.0f}%"
+            cost = f"{row['cost_usd']:+.2f}" if row["component"].startswith("-") else f"{row['cost_usd']:.2f}"
+            lines.append(f"| {row['component']} | {cost} | {share} |")
     return "\n".join(lines)
+
+
+def budget_label(entry: dict) -> str:
+    b = entry["budget"]
+    return f"{b['iterations']} it" if entry["algorithm"] == "sac" else f"{b['offline_updates']} upd"
+
+
+def _is_plain_sac(entry: dict) -> bool:
+    """SAC with no ablation axis set: only a buffer, the coupled discount and the scenario's bounds."""
+    p = entry["params"]
+    return (
+        entry.get("algorithm") == "sac"
+        and set(p) <= {"buffer", "env_discount"}
+        and p.get("env_discount", "coupled") == "coupled"
+    )
+
+
+def gap_decomposition(entries: list[dict]) -> dict[str, list[dict]]:
+    """Table 2 per scenario: schedule -> SAC pre-filled with schedule -> SAC empty -> floor.
+
+    Uses plain SAC (no ablation axis) at the largest budget that has both a schedule-only
+    pre-filled buffer (schedule:1440 preferred) and an empty one; scenarios without both are left out.
+    """
+    out = {}
+    for scenario in sorted({e["scenario"] for e in entries}):
+        plain = [e for e in entries if e["scenario"] == scenario and "total_cost_usd" in e and _is_plain_sac(e)]
+        for iterations in sorted({e["budget"]["iterations"] for e in plain}, reverse=True):
+            at = [e for e in plain if e["budget"]["iterations"] == iterations]
+            empty = [e for e in at if schedule_fraction(e["mix"]) == 0.0]
+            filled = sorted(
+                (e for e in at if schedule_fraction(e["mix"]) == 1.0), key=lambda e: e["mix"] != "schedule:1440"
+            )
+            if not (empty and filled):
+                continue
+            e0, f0 = empty[0], filled[0]
+            floor, sched = f0["floor_usd"], f0["schedule_usd"]
+            pre, emp = f0["total_cost_usd"]["mean"], e0["total_cost_usd"]["mean"]
+            gap = pre - floor
+
+            def share(x: float, gap: float = gap) -> float | None:
+                return 100.0 * x / gap if gap > 0 else None
+
+            out[scenario] = [
+                {"component": "schedule baseline", "cost_usd": sched, "share_of_gap_pct": None},
+                {
+                    "component": f"SAC pre-filled ({f0['mix']}, {iterations} it)",
+                    "cost_usd": pre,
+                    "share_of_gap_pct": None,
+                },
+                {
+                    "component": "- buffer bias (pre-filled - empty)",
+                    "cost_usd": emp - pre,
+                    "share_of_gap_pct": share(pre - emp),
+                },
+                {"component": f"SAC empty buffer ({iterations} it)", "cost_usd": emp, "share_of_gap_pct": None},
+                {
+                    "component": "- residual (empty - floor)",
+                    "cost_usd": floor - emp,
+                    "share_of_gap_pct": share(emp - floor),
+                },
+                {"component": "energy floor (min-action)", "cost_usd": floor, "share_of_gap_pct": None},
+            ]
+            break
+    return out
 
 
 def schedule_fraction(mix: str | None) -> float | None:
@@ -164,7 +235,7 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
+def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]], out: Path) -> list[Path]:
     """The study's figures as PNGs under `out`."""
     import matplotlib
 
@@ -196,11 +267,14 @@ def figures(entries: list[dict], records: list[dict], out: Path) -> list[Path]:
         paths.append(_save(fig, out / f"{tag}-cost-per-method.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
-        steps = (
-            [("schedule", sched)]
-            + sorted(((e["method"], e["total_cost_usd"]["mean"]) for e in es), key=lambda x: -x[1])
-            + [("floor", floor)]
-        )
+        if scenario in gaps:  # the paper's chain: schedule -> pre-filled -> empty -> floor
+            steps = [(row["component"], row["cost_usd"]) for row in gaps[scenario] if not row["component"][0] == "-"]
+        else:
+            steps = (
+                [("schedule", sched)]
+                + sorted(((e["method"], e["total_cost_usd"]["mean"]) for e in es), key=lambda x: -x[1])
+                + [("floor", floor)]
+            )
         for i in range(1, len(steps)):
             ax.bar(
                 i,
@@ -280,10 +354,17 @@ def report(results: str | Path, out: str | Path) -> dict:
     study = json.loads((results / "study.json").read_text())
     records, rejected = load_records(results)
     entries = merge(records)
-    board = {"study": study["name"], "spec_sha256": study["spec_sha256"], "entries": entries, "rejected": rejected}
+    gaps = gap_decomposition(entries)
+    board = {
+        "study": study["name"],
+        "spec_sha256": study["spec_sha256"],
+        "entries": entries,
+        "gap_decomposition": gaps,
+        "rejected": rejected,
+    }
     jsonschema.validate(board, _schema("leaderboard.schema.json"))
     out.mkdir(parents=True, exist_ok=True)
     (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
-    (out / "leaderboard.md").write_text(markdown(entries) + "\n")
-    paths = figures(entries, records, out / "figures")
+    (out / "leaderboard.md").write_text(markdown(entries, gaps) + "\n")
+    paths = figures(entries, records, gaps, out / "figures")
     return {"entries": len(entries), "records": len(records), "rejected": rejected, "figures": [str(p) for p in paths]}
