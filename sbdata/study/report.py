@@ -275,16 +275,25 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
                 + sorted(((e["method"], e["total_cost_usd"]["mean"]) for e in es), key=lambda x: -x[1])
                 + [("floor", floor)]
             )
+        levels = [c for _, c in steps]
+        ax.bar(range(len(steps)), levels, color=["tab:orange"] + ["tab:blue"] * (len(steps) - 2) + ["k"], alpha=0.8)
         for i in range(1, len(steps)):
-            ax.bar(
-                i,
-                steps[i - 1][1] - steps[i][1],
-                bottom=steps[i][1],
-                color="tab:green" if steps[i - 1][1] >= steps[i][1] else "tab:red",
+            delta = levels[i] - levels[i - 1]
+            ax.annotate(
+                f"{delta:+.2f}",
+                (i, levels[i]),
+                ha="center",
+                va="bottom",
+                fontsize=7,
+                color="tab:green" if delta <= 0 else "tab:red",
             )
-        ax.set_xticks(range(1, len(steps)), [s[0] for s in steps[1:]], rotation=30, ha="right", fontsize=7)
-        ax.set_ylabel("daily cost ($): step from the previous bar")
-        ax.set_title(f"{scenario}: gap decomposition from schedule to floor")
+        ax.set_ylim(
+            min(levels) - 0.1 * (max(levels) - min(levels) + 0.1),
+            max(levels) + 0.15 * (max(levels) - min(levels) + 0.1),
+        )
+        ax.set_xticks(range(len(steps)), [s[0] for s in steps], rotation=30, ha="right", fontsize=7)
+        ax.set_ylabel("daily cost ($)")
+        ax.set_title(f"{scenario}: gap decomposition from schedule to floor (labels: change, $)")
         paths.append(_save(fig, out / f"{tag}-gap-decomposition.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
