@@ -147,6 +147,11 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     if pre > sac[0]["floor_usd"]:
         assert bias["share_of_gap_pct"] + residual["share_of_gap_pct"] == pytest.approx(100.0)
     assert "Gap decomposition, sb1-summer" in (tmp_path / "board" / "leaderboard.md").read_text()
+    # The published directory holds the merged records and reports again on its own, to the same board.
+    assert len(list((tmp_path / "board" / "records").glob("*.json"))) == 6
+    report(tmp_path / "board", tmp_path / "again")
+    again = json.loads((tmp_path / "again" / "leaderboard.json").read_text())
+    assert again["rejected"] == [] and {**again, "rejected": board["rejected"]} == board
 
 
 def test_report_refuses_a_directory_that_is_not_a_study(tmp_path):

@@ -356,7 +356,10 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
 
 
 def report(results: str | Path, out: str | Path) -> dict:
-    """Merge, validate and write leaderboard.json, leaderboard.md and the figures into `out`."""
+    """Merge, validate and write leaderboard.json, leaderboard.md and the figures into `out`.
+
+    `out` also gets study.json and the merged records, so it can be reported again on its own.
+    """
     results, out = Path(results), Path(out)
     if not (results / "study.json").exists():
         raise ValueError(f"{results} is not a study results directory (no study.json)")
@@ -376,4 +379,9 @@ def report(results: str | Path, out: str | Path) -> dict:
     (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
     (out / "leaderboard.md").write_text(markdown(entries, gaps) + "\n")
     paths = figures(entries, records, gaps, out / "figures")
+    if out.resolve() != results.resolve():
+        (out / "study.json").write_text(json.dumps(study, indent=2) + "\n")
+        (out / "records").mkdir(exist_ok=True)
+        for r in records:
+            (out / "records" / f"{r['run']['run_id']}.json").write_text(json.dumps(r, indent=2, sort_keys=True) + "\n")
     return {"entries": len(entries), "records": len(records), "rejected": rejected, "figures": [str(p) for p in paths]}
