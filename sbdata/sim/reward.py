@@ -40,14 +40,16 @@ def productivity_regret(
     return c1, actual
 
 
-def regret_reward(c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, people: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+def regret_reward(
+    c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, occupancy: np.ndarray, cfg: RewardConfig
+) -> np.ndarray:
     """r = (w_p C1 - w_e C2 - w_c C3) / (w_p + w_e + w_c), in [-1, 0], for each building (B,).
 
-    With `cfg.unoccupied_weights`, a building with no occupants (`people` == 0) uses those weights.
+    With `cfg.unoccupied_weights`, a building with no occupants (`occupancy` (B, Z) all 0) uses those.
     """
     wp, we, wc = cfg.productivity_weight, cfg.energy_cost_weight, cfg.carbon_emission_weight
     r = (wp * c1 - we * c2 - wc * c3) / (wp + we + wc)
     if cfg.unoccupied_weights is None:
         return r
     up, ue, uc = cfg.unoccupied_weights
-    return np.where(people > 0, r, (up * c1 - ue * c2 - uc * c3) / (up + ue + uc))
+    return np.where(occupancy.any(axis=1), r, (up * c1 - ue * c2 - uc * c3) / (up + ue + uc))

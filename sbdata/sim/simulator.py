@@ -380,7 +380,7 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
         "C1": c1,
         "C2": c2,
         "C3": c3,
-        "reward": regret_reward(c1, c2, c3, occ.sum(axis=1), rc),
+        "reward": regret_reward(c1, c2, c3, occ, rc),
         "electricity_cost_usd": price_e * electricity * dt,
         "electricity_cost_capped_usd": price_e * elec_c * dt,
         "gas_cost_usd": price_g * gas * dt,

@@ -268,7 +268,9 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
 
         fig, ax = plt.subplots(figsize=(7, 4))
         if scenario in gaps:  # the paper's chain: schedule -> pre-filled -> empty -> floor
-            steps = [(row["component"], row["cost_usd"]) for row in gaps[scenario] if not row["component"][0] == "-"]
+            steps = [
+                (row["component"], row["cost_usd"]) for row in gaps[scenario] if not row["component"].startswith("-")
+            ]
         else:
             steps = (
                 [("schedule", sched)]
