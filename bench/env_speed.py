@@ -5,20 +5,31 @@ against the grid fidelity and sbsim's 4.75 s per step (its full-size RL path on 
     python bench/env_speed.py --episodes 2   # more episodes per measurement
 
 Figures are whole episodes (288 steps) with random actions, reset included; the reset share is printed.
+Batches of `PARALLEL_MIN_BATCH` buildings or more run their kernels on numba's threads (NUMBA_NUM_THREADS,
+by default one per core); the vector rows are measured with those threads and with one, in the same run.
+The best of `--repeats` measurements is printed: on a shared VM the others mostly measure the neighbours.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import time
 
+import numba
 import numpy as np
 
 import sbdata  # noqa: F401
 from sbdata.env import SB1Env, SB1VectorEnv
+from sbdata.sim.jit import PARALLEL_MIN_BATCH
 
 SBSIM_S_PER_STEP = 4.75
+
+
+def best(measure, repeats: int) -> dict:
+    """The fastest of `repeats` runs of `measure()` (by its first figure)."""
+    return max((measure() for _ in range(repeats)), key=lambda r: next(iter(r.values())))
 
 
 def single(kwargs: dict, episodes: int) -> dict:
@@ -76,26 +87,34 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--plan-scale", type=float, default=None, help="a smaller plan (needs its zone fit)")
     parser.add_argument("--grid-steps", type=int, default=12, help="grid-fidelity steps to time (0 to skip)")
+    parser.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is printed")
     args = parser.parse_args()
     kwargs = {"scenario": args.scenario}
     if args.plan_scale is not None:
         kwargs.update(plan_scale=args.plan_scale, calibrated=False)
     machine = platform.processor() or platform.machine()
-    print(f"machine: {machine}, {platform.python_implementation()} {platform.python_version()}")
-    s = single(kwargs, args.episodes)
+    threads = numba.get_num_threads()
+    print(
+        f"machine: {machine}, {os.cpu_count()} CPUs, {platform.python_implementation()} {platform.python_version()}, "
+        f"numba {numba.__version__} with {threads} threads"
+    )
+    s = best(lambda: single(kwargs, args.episodes), args.repeats)
     print(
         f"single env, zone fidelity: {s['steps_per_s']:,.0f} steps/s (steps only {s['step_only_per_s']:,.0f}); "
         f"one day {1000 * s['day_s']:.1f} ms; reset {100 * s['reset_share']:.1f}% of it; "
         f"{SBSIM_S_PER_STEP * s['steps_per_s']:,.0f}x sbsim"
     )
-    print("| B | env-steps/s | steps only | reset share | x sbsim |")
-    print("|---|---|---|---|---|")
+    print("| B | threads | env-steps/s | steps only | reset share | x sbsim |")
+    print("|---|---|---|---|---|---|")
     for b in (1, 64, 1024):
-        v = vector(kwargs, b, args.episodes)
-        print(
-            f"| {b} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | {100 * v['reset_share']:.1f}% | "
-            f"{SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
-        )
+        for n in [threads, 1] if b >= PARALLEL_MIN_BATCH and threads > 1 else [1]:
+            numba.set_num_threads(n)
+            v = best(lambda b=b: vector(kwargs, b, args.episodes), args.repeats)
+            print(
+                f"| {b} | {n} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | "
+                f"{100 * v['reset_share']:.1f}% | {SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
+            )
+    numba.set_num_threads(threads)
     if args.grid_steps:
         env = SB1Env(fidelity="grid", **kwargs)
         env.reset(seed=0)

@@ -20,7 +20,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from sbdata.observations import OBSERVATION_SETS, Readings, observation_bounds, observe
+from sbdata.observations import OBSERVATION_SETS, Readings, observation_bounds, observe, time_features
 from sbdata.scenarios import Scenario, ScenarioError, build, get_scenario, reset_field
 from sbdata.sim.errors import SimulationError
 from sbdata.sim.physics import Physics
@@ -175,6 +175,7 @@ class EnvCore:
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
         self.state: SimState | None = None
+        self.time = np.empty((0, 0, 0))  # (1 or B, N + 1, features) time features, set at reset
 
     # --- actions -----------------------------------------------------------------------------
 
@@ -206,8 +207,12 @@ class EnvCore:
             occupancy_seeds=seeds,
         )
         b, hv = self.batch, self.building.hvac
+        # Time features of every step, computed once: a batch that shares one clock shares one row.
+        t = s.exo.t
+        rows = t[:1] if (t == t[0]).all() else t
+        self.time = time_features(rows.ravel(), self.config.observation).reshape(rows.shape[0], rows.shape[1], -1)
         r = Readings(
-            t_utc=s.exo.t[:, 0],
+            time=self._time_at(0),
             outside_k=s.exo.outside_k[:, 0],
             ahu_flow=np.zeros(b),
             ahu_max_flow=hv.ahu_max_air_flow,
@@ -224,6 +229,10 @@ class EnvCore:
             occupancy_normalization=self.config.occupancy_normalization,
         )
         return observe(r, self.config.observation)
+
+    def _time_at(self, k: int) -> np.ndarray:
+        """(B or 1, features) time features of observation time t_k."""
+        return self.time[:, k]
 
     def done(self) -> np.ndarray:
         return self.state.k >= self.n_steps
@@ -242,10 +251,9 @@ class EnvCore:
         k = s.k
         k0 = int(k[0])  # every episode of a core is at the same step: they reset together
         hv = self.building.hvac
-        occupants = out["occupancy_obs"].sum(axis=1)
         obs = observe(
             Readings(
-                t_utc=out["t_end"],
+                time=self._time_at(k0),
                 outside_k=out["outside_temp_reward"],
                 ahu_flow=out["ahu_air_flow"],
                 ahu_max_flow=hv.ahu_max_air_flow,
@@ -258,12 +266,11 @@ class EnvCore:
                 zone_sensor_k=s.zone_sensor,
                 comfort_now=s.exo.comfort[:, k0],
                 comfort_soon=s.exo.comfort_soon[:, k0],
-                occupants=occupants,
+                occupants=out["occupants_obs"],
                 occupancy_normalization=self.config.occupancy_normalization,
             ),
             self.config.observation,
         )
-        zone = out["zone_temp_post"]
         info = {
             "electricity_cost_usd": out["electricity_cost_usd"],
             "gas_cost_usd": out["gas_cost_usd"],
@@ -278,11 +285,11 @@ class EnvCore:
             "air_setpoint_k": out["air_setpoint_k"],
             "water_clipped": out["water_clipped"].astype(np.float64),
             "outside_temp_k": out["outside_temp_reward"],
-            "mean_zone_temp_k": zone.mean(axis=1),
-            "min_zone_temp_k": zone.min(axis=1),
-            "max_zone_temp_k": zone.max(axis=1),
-            "heating_zones": (out["tstat_mode"] == 1).sum(axis=1).astype(np.float64),
-            "occupants": out["occupancy_reward"].sum(axis=1),
+            "mean_zone_temp_k": out["mean_zone_temp_k"],
+            "min_zone_temp_k": out["min_zone_temp_k"],
+            "max_zone_temp_k": out["max_zone_temp_k"],
+            "heating_zones": out["boiler_heating_request_count"],  # a VAV's valve is open only when heating
+            "occupants": out["occupants_reward"],
             "occupied_zones": out["occupied_zones"].astype(np.float64),
             "comfort_violations": out["comfort_violations"].astype(np.float64),
             "C1": out["C1"],

@@ -11,6 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import prange
+
+from sbdata.sim.jit import batch_kernel, kernel
 
 # (mean, std) of sbsim's normalizer map for the fields SB1 observes (spec Appendix B).
 COOLING_REQUEST = (100.0, 5.0)
@@ -25,6 +28,7 @@ SUPPLY_WATER_SENSOR = (321.520315, np.sqrt(658.413066))
 DAMPER_BINS = np.array([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
 FLOW_SETPOINT_BINS = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 0.9])
 ZONE_TEMP_BINS = np.arange(285.0, 304.0, 1.0)
+_ZONE_BINS_UNIT = bool(np.array_equal(ZONE_TEMP_BINS, ZONE_TEMP_BINS[0] + np.arange(len(ZONE_TEMP_BINS))))
 OCCUPANCY_NORMALIZATION = 125.0  # the SAC notebook's occupancy_normalization_constant
 
 SBSIM_NAMES = (
@@ -61,7 +65,7 @@ OBSERVATION_SETS = {"sbsim": SBSIM_NAMES, "fourier": FOURIER_NAMES}
 class Readings:
     """What the devices report at an observation time, batched over B buildings."""
 
-    t_utc: np.ndarray  # (B,) observation time
+    time: np.ndarray  # (B, 4) or (B, 12) `time_features` of the observation time; one row if all share it
     outside_k: np.ndarray  # (B,)
     ahu_flow: np.ndarray  # (B,) kg/s
     ahu_max_flow: float
@@ -78,17 +82,14 @@ class Readings:
     occupancy_normalization: float = OCCUPANCY_NORMALIZATION
 
 
-def histogram(values: np.ndarray, bins: np.ndarray) -> np.ndarray:
-    """sbsim's HistogramReducer: fractions of values per bin; values clipped to [b_0, b_-1] (B, len(bins))."""
-    b, n = values.shape
-    nb = len(bins)
-    if np.array_equal(bins, bins[0] + np.arange(nb)):  # 1-wide bins from an integer: floor is exact
-        idx = np.floor(values - bins[0]).astype(np.int64)
-    else:
-        idx = np.searchsorted(bins, values, side="right") - 1  # below b_0 gives -1, clipped into bin 0 next
-    np.clip(idx, 0, nb - 1, out=idx)
-    idx += (np.arange(b) * nb)[:, None]
-    return np.bincount(idx.ravel(), minlength=b * nb).reshape(b, nb) / n
+def time_features(t_utc: np.ndarray, kind: str = "sbsim") -> np.ndarray:
+    """Time features (N, 4) for "sbsim" or (N, 12) for "fourier" of UTC epoch seconds (N,).
+
+    Hour-of-day cos/sin harmonics (1, or 1-4) then day-of-week ones (1, or 1-2), on the UTC clock.
+    """
+    if kind not in OBSERVATION_SETS:
+        raise ValueError(f"unknown observation set {kind!r}: allowed are {sorted(OBSERVATION_SETS)}")
+    return _time_features(np.asarray(t_utc, np.float64), *((1, 1) if kind == "sbsim" else (4, 2)))
 
 
 def _time_features(t_utc: np.ndarray, hod_harmonics: int, dow_harmonics: int) -> np.ndarray:
@@ -102,6 +103,21 @@ def _time_features(t_utc: np.ndarray, hod_harmonics: int, dow_harmonics: int) ->
         a = 2.0 * np.pi * k * weekday / 7.0
         cols += [np.cos(a), np.sin(a)]
     return np.stack(cols, axis=1)
+
+
+@kernel
+def _bin(value: float, bins: np.ndarray, unit_width: bool) -> int:
+    """sbsim's HistogramReducer bin of a value: the last edge <= value, values outside clipped in.
+
+    unit_width: the edges are consecutive integers, so the bin is floor(value - first edge), exactly.
+    """
+    if unit_width:
+        i = int(np.floor(value - bins[0])) + 1 if value - bins[0] < bins.shape[0] else bins.shape[0]
+    else:
+        i = 0
+        while i < bins.shape[0] and bins[i] <= value:
+            i += 1
+    return min(max(i - 1, 0), bins.shape[0] - 1)
 
 
 _AHU_MEAN = np.array(
@@ -142,36 +158,66 @@ def observe(r: Readings, kind: str = "sbsim") -> np.ndarray:
     """Observation vectors (B, 53) for "sbsim" or (B, 61) for "fourier", float32."""
     if kind not in OBSERVATION_SETS:
         raise ValueError(f"unknown observation set {kind!r}: allowed are {sorted(OBSERVATION_SETS)}")
-    b, z = r.damper.shape
-    harmonics = (1, 1) if kind == "sbsim" else (4, 2)
-    n_time = 2 * sum(harmonics)
-    out = np.empty((b, 46 + n_time + 3))
-    fan = r.ahu_flow / r.ahu_max_flow
-    raw = out[:, :12]
-    raw[:, 0] = z
-    raw[:, 1] = 10_000.0
-    raw[:, 2] = fan
-    raw[:, 3] = 0.7 * r.ahu_flow
-    raw[:, 4] = r.outside_k
-    raw[:, 5] = r.cooling_setpoint_k
-    raw[:, 6] = r.ahu_flow
-    raw[:, 7] = r.air_setpoint_k
-    raw[:, 8] = fan
-    raw[:, 9] = r.heating_requests
-    raw[:, 10] = r.water_setpoint_k
-    raw[:, 11] = r.water_sensor_k
-    raw -= _AHU_MEAN
-    raw /= _AHU_STD
-    out[:, 12:18] = histogram(r.damper, DAMPER_BINS)
-    out[:, 18:27] = 0.0
-    out[:, 18] = 1.0  # every VAV reports a 0.035 flow setpoint: the first bin
-    out[:, 27:46] = histogram(r.zone_sensor_k, ZONE_TEMP_BINS)
-    out[:, 46 : 46 + n_time] = _time_features(r.t_utc, *harmonics)
-    c = r.occupancy_normalization
-    out[:, -3] = r.comfort_now
-    out[:, -2] = r.comfort_soon
-    out[:, -1] = (np.floor(r.occupants) - c) / (c + 1.0)
-    return out.astype(np.float32)
+    b = r.damper.shape[0]
+    n_time = 4 if kind == "sbsim" else 12
+    if r.time.shape not in ((b, n_time), (1, n_time)):
+        raise ValueError(f"{kind!r} observations need ({b}, {n_time}) time features, got {r.time.shape}")
+    out = np.empty((b, 46 + n_time + 3), np.float32)
+    _fill(b)(
+        out, r.ahu_flow, r.outside_k, r.air_setpoint_k, r.water_setpoint_k, r.water_sensor_k, r.heating_requests,
+        r.ahu_max_flow, r.cooling_setpoint_k, r.damper, r.zone_sensor_k, r.time, r.comfort_now,
+        r.comfort_soon, r.occupants, r.occupancy_normalization, DAMPER_BINS, ZONE_TEMP_BINS, _ZONE_BINS_UNIT, _AHU_MEAN,
+        _AHU_STD,
+    )  # fmt: skip
+    return out
+
+
+@batch_kernel
+def _fill(out, ahu_flow, outside_k, air_sp, water_sp, water_sensor, heating_requests, ahu_max_flow, cooling_sp,
+          damper, zone_sensor, time, comfort_now, comfort_soon, occupants, occupancy_normalization, damper_bins,
+          zone_bins, zone_bins_unit, mean, std):  # fmt: skip
+    """Write observations into `out` (B, F): the normalised AHU and boiler fields, the VAV histograms
+    (fractions of the zones per bin), the time features and the comfort and occupancy features."""
+    c = occupancy_normalization
+    for b in prange(damper.shape[0]):
+        raw = np.empty(12)
+        counts = np.empty(max(damper_bins.shape[0], zone_bins.shape[0]))
+        flow = ahu_flow[b]
+        fan = flow / ahu_max_flow
+        raw[0] = damper.shape[1]
+        raw[1] = 10_000.0
+        raw[2] = fan
+        raw[3] = 0.7 * flow
+        raw[4] = outside_k[b]
+        raw[5] = cooling_sp
+        raw[6] = flow
+        raw[7] = air_sp[b]
+        raw[8] = fan
+        raw[9] = heating_requests[b]
+        raw[10] = water_sp[b]
+        raw[11] = water_sensor[b]
+        for i in range(12):
+            out[b, i] = (raw[i] - mean[i]) / std[i]
+        _histogram(out[b, 12:18], damper[b], damper_bins, False, counts)
+        out[b, 18] = 1.0  # every VAV reports a 0.035 flow setpoint: all in the first of 9 bins
+        out[b, 19:27] = 0.0
+        _histogram(out[b, 27:46], zone_sensor[b], zone_bins, zone_bins_unit, counts)
+        row = min(np.int64(b), time.shape[0] - 1)  # one shared row of time features, or one per building
+        for i in range(time.shape[1]):
+            out[b, 46 + i] = time[row, i]
+        out[b, -3] = 1.0 if comfort_now[b] else 0.0
+        out[b, -2] = 1.0 if comfort_soon[b] else 0.0
+        out[b, -1] = (np.floor(occupants[b]) - c) / (c + 1.0)
+
+
+@kernel
+def _histogram(out, values, bins, unit_width, counts):
+    """sbsim's HistogramReducer: the fraction of `values` in each bin of `bins`, into `out` (counts: scratch)."""
+    counts[: bins.shape[0]] = 0.0
+    for v in values:
+        counts[_bin(v, bins, unit_width)] += 1.0
+    for i in range(bins.shape[0]):
+        out[i] = counts[i] / values.shape[0]
 
 
 def observation_bounds(kind: str, n_zones: int) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ from sbdata.env import INFO_KEYS, ActionError, SB1Env, SB1VectorEnv
 from sbdata.observations import FOURIER_NAMES, SBSIM_NAMES
 from sbdata.scenarios import ScenarioError
 from sbdata.sim.errors import SimulationError, WaterBelowOutsideError
+from sbdata.sim.jit import PARALLEL_MIN_BATCH
 
 MIN = np.array([-1.0, -1.0], np.float32)
 
@@ -118,9 +119,10 @@ def test_unseeded_resets_follow_the_first_seed(tiny_env):
     assert [env.reset()[1]["episode_seed"] for _ in range(3)] == first
 
 
-def test_vector_env_equals_single_envs_step_for_step(tiny_env):
-    """B sub-envs in one numpy step == B single envs seeded seed+i, across an autoreset."""
-    n = 3
+@pytest.mark.parametrize("n", [3, PARALLEL_MIN_BATCH + 1])
+def test_vector_env_equals_single_envs_step_for_step(tiny_env, n):
+    """B sub-envs in one batched step (serial, or on threads from PARALLEL_MIN_BATCH) == B single envs
+    seeded seed+i, across an autoreset."""
     vec = SB1VectorEnv(num_envs=n, **tiny_env)
     singles = [SB1Env(**tiny_env) for _ in range(n)]
     rng = np.random.default_rng(1)

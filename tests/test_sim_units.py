@@ -122,33 +122,35 @@ def test_shuffle_radius_is_sqrt5(small_plan):
 
 def test_vav_heat_matches_spec_examples():
     cfg = HvacConfig()
-    damper, valve = devices.vav_settings(np.array([[devices.HEAT, devices.COOL, devices.OFF]]))
-    t_d = devices.vav_discharge(damper, valve, np.array([285.0]), np.array([350.0]), cfg)
-    q = devices.vav_heat(damper, t_d, np.array([[293.0, 298.0, 298.0]]), cfg)
-    np.testing.assert_allclose(q[0], [7869.3, -457.7, -45.8], atol=0.5)
-    assert t_d[0, 0] == pytest.approx(516.5, abs=0.1)  # the second-law violation sbsim has
+    air, water = cfg.vav_max_air_flow, cfg.vav_max_water_flow
+    q = []
+    for mode, zone_k in ((devices.HEAT, 293.0), (devices.COOL, 298.0), (devices.OFF, 298.0)):
+        damper, valve = devices.vav_damper(mode), devices.vav_valve(mode)
+        t_d = devices.vav_discharge(damper, valve, 285.0, 350.0, air, water, True)
+        q.append(devices.vav_heat(damper, t_d, zone_k, air))
+        if mode == devices.HEAT:
+            assert t_d == pytest.approx(516.5, abs=0.1)  # the second-law violation sbsim has
+    np.testing.assert_allclose(q, [7869.3, -457.7, -45.8], atol=0.5)
 
 
 def test_vav_second_law_switch_caps_discharge():
     cfg = HvacConfig()
-    damper, valve = devices.vav_settings(np.array([[devices.HEAT]]))
-    t_d = devices.vav_discharge(damper, valve, np.array([285.0]), np.array([350.0]), cfg, above_water=False)
-    assert t_d[0, 0] == pytest.approx(350.0)
+    t_d = devices.vav_discharge(1.0, 1.0, 285.0, 350.0, cfg.vav_max_air_flow, cfg.vav_max_water_flow, False)
+    assert t_d == pytest.approx(350.0)
 
 
 def test_thermostat_hysteresis_and_passive_cool():
-    heat, cool = np.array([294.0]), np.array([297.0])
-    yes, no = np.array([True]), np.array([False])
-    mode = np.array([[devices.OFF, devices.HEAT, devices.HEAT, devices.COOL]], np.int8)
-    temp = np.array([[293.9, 295.0, 295.6, 296.0]])
-    out = devices.thermostat_update(mode, temp, heat, cool, yes, yes)
-    assert out.tolist() == [[devices.HEAT, devices.HEAT, devices.OFF, devices.COOL]]
-    left = devices.thermostat_update(out, temp, np.array([289.0]), np.array([298.0]), no, yes)
-    assert (left == devices.PASSIVE_COOL).all()
-    eco = devices.thermostat_update(
-        left, np.array([[290.0, 288.0, 290.0, 290.0]]), np.array([289.0]), np.array([298.0]), no, no
+    def update(modes, temps, heat, cool, now, before):
+        return [devices.thermostat_mode(m, t, heat, cool, now, before) for m, t in zip(modes, temps, strict=True)]
+
+    out = update(
+        [devices.OFF, devices.HEAT, devices.HEAT, devices.COOL], [293.9, 295.0, 295.6, 296.0], 294.0, 297.0, True, True
     )
-    assert eco.tolist() == [[devices.PASSIVE_COOL, devices.HEAT, devices.PASSIVE_COOL, devices.PASSIVE_COOL]]
+    assert out == [devices.HEAT, devices.HEAT, devices.OFF, devices.COOL]
+    left = update(out, [293.9, 295.0, 295.6, 296.0], 289.0, 298.0, False, True)
+    assert left == [devices.PASSIVE_COOL] * 4
+    eco = update(left, [290.0, 288.0, 290.0, 290.0], 289.0, 298.0, False, False)
+    assert eco == [devices.PASSIVE_COOL, devices.HEAT, devices.PASSIVE_COOL, devices.PASSIVE_COOL]
 
 
 def test_tank_loss_coefficient():

@@ -6,14 +6,19 @@ occupant once, zone by zone in sbsim's order: on a non-work day -> AWAY; AWAY an
 departure -> one draw, leave if < p_d. All occupants of a building share one
 `numpy.random.RandomState(seed)`, so the same calls give sbsim's exact sequence. Occupancy never
 depends on the HVAC, so `occupancy_trace` draws a whole episode at once.
+
+The draws run in a numba loop on numba's Mersenne Twister, which seeds and draws exactly as
+numpy's legacy `RandomState` does (tests check it draw for draw).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import prange
 
 from sbdata.sim.clock import local_fields_of
 from sbdata.sim.config import OccupancyConfig
+from sbdata.sim.jit import batch_kernel
 
 
 def event_probability(start_hour: int, end_hour: int, step_s: float) -> float:
@@ -39,50 +44,86 @@ def occupancy_trace(
     n = n1 - 1
     if len(seeds) != b:
         raise ValueError(f"need one occupancy seed per episode: got {len(seeds)} for {b}")
-    if double_query:
+    # Each query's result goes to an observation row and / or a reward row (-1: neither).
+    if double_query:  # queries: t_0 - dt -> obs 0; then t_k -> obs k + 1... and t_{k+1} -> reward k
         times = np.concatenate([t[:, :1] - dt, np.repeat(t[:, :-1], 2, axis=1)], axis=1)
         times[:, 2::2] = t[:, 1:]
-    else:
+        to_obs = np.full(2 * n + 1, -1)
+        to_obs[0], to_obs[1::2] = 0, np.arange(1, n + 1)
+        to_reward = np.full(2 * n + 1, -1)
+        to_reward[2::2] = np.arange(n)
+    else:  # one query at t_{k+1}, reported by the reward of step k and the next observation
         times = t[:, 1:]
-    counts = _run_queries(times, dt, cfg, n_zones, seeds)
-    if double_query:
-        obs = np.concatenate([counts[:, :1], counts[:, 1::2]], axis=1)
-        return obs, counts[:, 2::2]
-    obs = np.concatenate([np.zeros((b, 1, n_zones), np.uint8), counts], axis=1)
-    return obs[:, : n + 1], counts
+        to_obs, to_reward = np.arange(1, n + 1), np.arange(n)
+    obs = np.empty((b, n + 1, n_zones), np.uint8)
+    reward = np.empty((b, n, n_zones), np.uint8)
+    if not double_query:
+        obs[:, 0] = 0
+    _run_queries(times, dt, cfg, n_zones, seeds, to_obs, to_reward, obs, reward)
+    return obs, reward
 
 
-def _run_queries(times: np.ndarray, dt: float, cfg: OccupancyConfig, n_zones: int, seeds: list[int]) -> np.ndarray:
-    """Occupants per zone after each query (B, Q, Z) uint8; vectorised over buildings, draw for draw."""
-    b, q = times.shape
-    per = cfg.occupants_per_zone
-    f = local_fields_of(times, cfg.time_zone)
+def _run_queries(
+    times: np.ndarray,
+    dt: float,
+    cfg: OccupancyConfig,
+    n_zones: int,
+    seeds: list[int],
+    to_obs: np.ndarray,
+    to_reward: np.ndarray,
+    obs: np.ndarray,
+    reward: np.ndarray,
+) -> None:
+    """Walk the occupants through the queries `times` (B, Q), draw for draw; write the counts per zone
+    after query j into obs[:, to_obs[j]] and reward[:, to_reward[j]] (where >= 0)."""
+    seeds_ = np.asarray(seeds)
+    if seeds_.dtype.kind not in "iu" or (seeds_.size and (seeds_.min() < 0 or seeds_.max() > 2**32 - 1)):
+        raise ValueError(f"occupancy seeds must be integers in [0, 2**32 - 1], got {list(seeds)}")
+    # The calendar of the queries, once for a batch that shares one clock.
+    rows = times[:1] if (times == times[0]).all() else times
+    f = local_fields_of(rows, cfg.time_zone)
     work_day, hour = f["work_day"], f["hour"]
     arriving = work_day & (hour >= cfg.earliest_arrival_hour) & (hour <= cfg.latest_arrival_hour)
     leaving = work_day & (hour >= cfg.earliest_departure_hour)
     p_a = event_probability(cfg.earliest_arrival_hour, cfg.latest_arrival_hour, dt)
     p_d = event_probability(cfg.earliest_departure_hour, cfg.latest_departure_hour, dt)
-    rngs = [np.random.RandomState(s) for s in seeds]
-    chunk = 64 * n_zones * per
-    buffer = np.stack([r.random_sample(chunk) for r in rngs])
-    used = np.zeros(b, np.int64)
-    work = np.zeros((b, n_zones * per), bool)
-    out = np.zeros((b, q, n_zones), np.uint8)
-    rows = np.arange(b)[:, None]
-    for j in range(q):
-        off = ~work_day[:, j]
-        if off.any():
-            work[off] = False
-        arr, lea = arriving[:, j], leaving[:, j]
-        if arr.any() or lea.any():
-            draws = (~work & arr[:, None]) | (work & lea[:, None])
-            n_draws = draws.sum(axis=1)
-            if (used + n_draws > buffer.shape[1]).any():
-                # A RandomState's stream is the same however it is split into calls: drawing ahead is exact.
-                buffer = np.concatenate([buffer, np.stack([r.random_sample(chunk) for r in rngs])], axis=1)
-            index = used[:, None] + np.cumsum(draws, axis=1) - 1
-            u = buffer[rows, np.clip(index, 0, buffer.shape[1] - 1)]
-            work = np.where(draws, np.where(work, ~(u < p_d), u < p_a), work)
-            used += n_draws
-        out[:, j] = work if per == 1 else work.reshape(b, n_zones, per).sum(axis=2)
-    return out
+    _queries(len(seeds_))(
+        seeds_.astype(np.int64), work_day, arriving, leaving, p_a, p_d, cfg.occupants_per_zone, to_obs, to_reward, obs,
+        reward,
+    )  # fmt: skip
+
+
+@batch_kernel
+def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, to_obs, to_reward, obs, reward):
+    """The occupants' walk for each seed; the calendar arrays are (B, Q) or (1, Q) shared by all."""
+    nb, nq, n_zones = seeds.shape[0], work_day.shape[1], obs.shape[2]
+    n_occupants = n_zones * per_zone
+    for b in prange(nb):
+        cal = min(np.int64(b), work_day.shape[0] - 1)  # one shared calendar row, or one per building
+        # numba's generator is one per thread and draws RandomState(seed)'s stream once seeded.
+        np.random.seed(seeds[b])  # noqa: NPY002
+        work = np.zeros(n_occupants, np.bool_)
+        zone_count = np.zeros(n_zones, np.uint8)
+        at_work = 0
+        for j in range(nq):
+            arr, lea = arriving[cal, j], leaving[cal, j]
+            if not work_day[cal, j]:
+                if at_work:
+                    work[:] = False
+                    zone_count[:] = 0
+                    at_work = 0
+            elif (arr and at_work < n_occupants) or (lea and at_work > 0):  # someone may draw
+                for o in range(n_occupants):
+                    if work[o]:
+                        if lea and np.random.random() < p_depart:  # noqa: NPY002
+                            work[o] = False
+                            zone_count[o // per_zone] -= 1
+                            at_work -= 1
+                    elif arr and np.random.random() < p_arrive:  # noqa: NPY002
+                        work[o] = True
+                        zone_count[o // per_zone] += 1
+                        at_work += 1
+            if to_obs[j] >= 0:
+                obs[b, to_obs[j]] = zone_count
+            if to_reward[j] >= 0:
+                reward[b, to_reward[j]] = zone_count

@@ -1,55 +1,65 @@
-"""sbsim's 3C regret reward (spec §7): productivity regret C1, energy cost C2, carbon C3."""
+"""sbsim's 3C regret reward (spec §7): productivity regret C1, energy cost C2, carbon C3.
+
+Scalar functions of one zone or one building, compiled with numba for the step kernels
+(`sbdata.sim.step_kernels`). The logistic decay's exponential is left to the caller: the step
+takes it from numpy, whose exp (SIMD on some CPUs) is what the reward has always used.
+"""
 
 from __future__ import annotations
 
-import numpy as np
-
-from sbdata.sim.config import RewardConfig
+from sbdata.sim.jit import kernel
 
 
-def zone_productivity(
-    zone_temp: np.ndarray, heating_sp: np.ndarray, cooling_sp: np.ndarray, cfg: RewardConfig
-) -> np.ndarray:
-    """Productivity per person-hour ($/h) for each zone temperature (B, Z) and window (B,)."""
-    lo, hi = heating_sp[:, None], cooling_sp[:, None]
-    p_max, d, kappa = cfg.max_productivity_per_hour, cfg.productivity_midpoint_delta_k, cfg.productivity_decay_stiffness
-    if not ((zone_temp < lo) | (zone_temp > hi)).any():  # everyone inside the window: no exponentials needed
-        return np.full(zone_temp.shape, p_max)
-    below = p_max / (1.0 + np.exp(-kappa * (zone_temp - (lo - d))))
-    above = p_max * (1.0 - 1.0 / (1.0 + np.exp(-kappa * (zone_temp - (hi + d)))))
-    return np.where(zone_temp < lo, below, np.where(zone_temp > hi, above, p_max))
+@kernel
+def comfort_exponent(
+    zone_temp: float, heating_sp: float, cooling_sp: float, midpoint_delta_k: float, stiffness: float
+) -> float:
+    """Exponent of the productivity decay of a zone outside [heating_sp, cooling_sp] (K)."""
+    if zone_temp < heating_sp:
+        return -stiffness * (zone_temp - (heating_sp - midpoint_delta_k))
+    return -stiffness * (zone_temp - (cooling_sp + midpoint_delta_k))
 
 
-def productivity_regret(
-    zone_temp: np.ndarray,
-    occupancy: np.ndarray,
-    heating_sp: np.ndarray,
-    cooling_sp: np.ndarray,
-    dt_s: float,
-    cfg: RewardConfig,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(C1 in [-1, 0], productivity in $ floored at P_min per person) for each building."""
-    hours = dt_s / 3600.0
-    people = occupancy.sum(axis=1)
-    actual = (zone_productivity(zone_temp, heating_sp, cooling_sp, cfg) * occupancy * hours).sum(axis=1)
-    best = cfg.max_productivity_per_hour * people * hours
-    worst = cfg.min_productivity_per_hour * people * hours
-    actual = np.maximum(actual, worst)
-    span = np.where(people > 0, best - worst, 1.0)
-    c1 = np.where(people > 0, (actual - worst) / span - 1.0, 0.0)
-    return c1, actual
+@kernel
+def zone_productivity(zone_temp: float, heating_sp: float, cooling_sp: float, exp_value: float, p_max: float) -> float:
+    """Productivity per person-hour ($/h): p_max inside the window, a logistic decay outside it.
 
-
-def regret_reward(
-    c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, occupancy: np.ndarray, cfg: RewardConfig
-) -> np.ndarray:
-    """r = (w_p C1 - w_e C2 - w_c C3) / (w_p + w_e + w_c), in [-1, 0], for each building (B,).
-
-    With `cfg.unoccupied_weights`, a building with no occupants (`occupancy` (B, Z) all 0) uses those.
+    exp_value: exp(`comfort_exponent`) of the zone (unused inside the window).
     """
-    wp, we, wc = cfg.productivity_weight, cfg.energy_cost_weight, cfg.carbon_emission_weight
-    r = (wp * c1 - we * c2 - wc * c3) / (wp + we + wc)
-    if cfg.unoccupied_weights is None:
-        return r
-    up, ue, uc = cfg.unoccupied_weights
-    return np.where(occupancy.any(axis=1), r, (up * c1 - ue * c2 - uc * c3) / (up + ue + uc))
+    if zone_temp < heating_sp:
+        return p_max / (1.0 + exp_value)
+    if zone_temp > cooling_sp:
+        return p_max * (1.0 - 1.0 / (1.0 + exp_value))
+    return p_max
+
+
+@kernel
+def productivity_regret(actual: float, people: float, hours: float, p_max: float, p_min: float) -> tuple[float, float]:
+    """(C1 in [-1, 0], productivity in $ floored at p_min per person-hour) of a building's `actual` $."""
+    best = p_max * people * hours
+    worst = p_min * people * hours
+    actual = max(actual, worst)
+    if people > 0:
+        return (actual - worst) / (best - worst) - 1.0, actual
+    return 0.0, actual
+
+
+@kernel
+def capped_term(
+    electricity_w: float,
+    gas_w: float,
+    per_j_electricity: float,
+    per_j_gas: float,
+    max_electricity_w: float,
+    max_gas_w: float,
+) -> float:
+    """C2 (with prices, $/J) or C3 (with carbon intensities, kg/J) of capped rates (W), in [0, 1]."""
+    return (per_j_electricity * electricity_w + per_j_gas * gas_w) / (
+        per_j_electricity * max_electricity_w + per_j_gas * max_gas_w
+    )
+
+
+@kernel
+def regret_reward(c1: float, c2: float, c3: float, w_productivity: float, w_energy: float, w_carbon: float) -> float:
+    """r = (w_p C1 - w_e C2 - w_c C3) / (w_p + w_e + w_c), in [-1, 0]."""
+    return (w_productivity * c1 - w_energy * c2 - w_carbon * c3) / (w_productivity + w_energy + w_carbon)

@@ -10,13 +10,12 @@ boiler sensor and occupancy query at t_k, and the reward-time accounting at t_{k
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from sbdata.sim import devices, tariffs
 from sbdata.sim.clock import iso_utc
 from sbdata.sim.config import (
-    WATER_HEAT_CAPACITY,
     BuildingConfig,
     HvacConfig,
     OccupancyConfig,
@@ -28,15 +27,17 @@ from sbdata.sim.exogenous import Exogenous, exogenous
 from sbdata.sim.floorplan import FloorPlan, preprocess_plan
 from sbdata.sim.grid_model import GridModel, build_grid_model
 from sbdata.sim.physics import Physics
-from sbdata.sim.reward import productivity_regret, regret_reward
+from sbdata.sim.step_kernels import (
+    ACCOUNTING_ROWS,
+    accounting,
+    hvac_setup,
+    reward_into,
+    step_constants,
+)
 from sbdata.sim.weather import Weather
 from sbdata.sim.zone_model import ZoneModel, ZoneParams
 
 ThermalModel = GridModel | ZoneModel
-# Damper and valve of each thermostat mode, indexed by mode (OFF, HEAT, COOL, PASSIVE_COOL = 0..3).
-DAMPER_BY_MODE, VALVE_BY_MODE = devices.vav_settings(
-    np.array([devices.OFF, devices.HEAT, devices.COOL, devices.PASSIVE_COOL])
-)
 
 # Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
 WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
@@ -68,6 +69,11 @@ class Building:
     @property
     def fidelity(self) -> str:
         return self.thermal.fidelity
+
+    @cached_property
+    def constants(self) -> np.ndarray:
+        """The device, tariff and reward constants of a step as the step kernels take them (`StepConstants`)."""
+        return np.array(step_constants(self.dt, self.hvac, self.physics, self.reward), np.float64)
 
 
 def make_building(
@@ -127,13 +133,14 @@ class SimState:
     mode: np.ndarray  # (B, Z) thermostat modes
     comfort_before: np.ndarray  # (B,) schedule state at the previous thermostat update
     zone_temp: np.ndarray  # (B, Z) mean air temperature of each zone (K)
+    t_rec: np.ndarray  # (B,) air-handler return temperature of `temp` at this step's outdoor temperature (K)
     zone_sensor: np.ndarray  # (B, Z) the VAVs' zone_air_temperature reading (0 K at reset)
     water_setpoint: np.ndarray  # (B,) boiler setpoint in force
     air_setpoint: np.ndarray  # (B,) AHU heating supply-air setpoint in force
     water_sensor: np.ndarray  # (B,) boiler supply-water sensor (ramped)
     tank_change: np.ndarray  # (B,) sensor change at the last read (K)
     exo: Exogenous  # the episode's time, weather, tariffs and occupants
-    shuffle_rngs: list[np.random.Generator]
+    shuffle_rngs: list[np.random.Generator]  # the grid's within-room shuffle, one per building (zone: none)
 
     @property
     def batch(self) -> int:
@@ -189,13 +196,14 @@ def reset(
         mode=np.zeros((batch, z), np.int8),
         comfort_before=np.zeros(batch, bool),
         zone_temp=building.thermal.zone_means(temp),
+        t_rec=building.thermal.recirculation(temp, exo.outside_k[:, 0]),
         zone_sensor=np.zeros((batch, z)),
         water_setpoint=np.full(batch, hv.boiler_reset_setpoint_k),
         air_setpoint=np.full(batch, 285.0),
         water_sensor=np.full(batch, hv.boiler_reset_setpoint_k),
         tank_change=np.zeros(batch),
         exo=exo,
-        shuffle_rngs=[np.random.default_rng(s) for s in seeds],
+        shuffle_rngs=[np.random.default_rng(s) for s in seeds] if building.fidelity == "grid" else [],
     )
 
 
@@ -235,16 +243,17 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     `WaterBelowOutsideError` as sbsim's assert does, unless `clip_water`, which raises the
     setpoint to the warmer of the step's two outdoor temperatures and flags it in `water_clipped`.
     """
-    ph, hv, dt, th = building.physics, building.hvac, building.dt, building.thermal
+    ph, th = building.physics, building.thermal
     batch = state.batch
     water_k, air_k = check_setpoints(water_k, air_k, batch)
     k = state.k
     exo = state.exo
-    if (k >= exo.n_steps).any():
+    k_min, k_max = k.min(), k.max()
+    if k_max >= exo.n_steps:
         b = int(np.flatnonzero(k >= exo.n_steps)[0])
         raise SimulationError(f"building {b} has finished its {exo.n_steps}-step episode: reset it before stepping")
     # Index of each episode's current step: a plain column when every episode is at the same step.
-    if k.min() == k.max():
+    if k_min == k_max:
         k0 = int(k[0])
         now, nxt = (slice(None), k0), (slice(None), k0 + 1)
     else:
@@ -258,85 +267,42 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
         clipped = water_k < floor
         water_k = np.where(clipped, floor, water_k)
 
-    # Setup at t_k: thermostats and VAV settings from the pre-solve zone means.
+    # Setup at t_k: thermostats, VAVs and the AHU supply air from the pre-solve zone means.
+    c = building.constants
     zone_pre = state.zone_temp
     comfort0 = exo.comfort[now]
-    heat_sp0, cool_sp0 = exo.heat_sp_k[now], exo.cool_sp_k[now]
-    state.mode = devices.thermostat_update(state.mode, zone_pre, heat_sp0, cool_sp0, comfort0, state.comfort_before)
-    state.comfort_before = comfort0
-    state.zone_sensor = zone_pre
-    # Every VAV is in one of four modes, so its settings and discharge are looked up from (B, 4) tables
-    # computed with the same functions (and so the same numbers) as per-zone arrays would be.
-    mode_index = state.mode.astype(np.intp)
-    damper, valve = DAMPER_BY_MODE[mode_index], VALVE_BY_MODE[mode_index]
+    t_rec0 = state.t_rec
+    mode, damper, valve, discharge, q_zone, t_mix0, t_sa0, flow, water_flow, return_k, requests = hvac_setup(batch)(
+        state.mode, zone_pre, exo.heat_sp_k[now], exo.cool_sp_k[now], comfort0, state.comfort_before, t_rec0,
+        t_inf0, water_k, air_k, c,
+    )  # fmt: skip
+    state.mode, state.comfort_before, state.zone_sensor = mode, comfort0, zone_pre
     state.water_setpoint, state.air_setpoint = water_k, air_k
 
-    # Execute: AHU supply air, solve, shuffle, VAV outputs.
-    t_rec0 = th.recirculation(state.temp, t_inf0)
-    t_mix0, t_sa0 = devices.ahu_supply_air(t_rec0, t_inf0, air_k, hv)
-    discharge_by_mode = devices.vav_discharge(
-        np.broadcast_to(DAMPER_BY_MODE, (batch, 4)),
-        np.broadcast_to(VALVE_BY_MODE, (batch, 4)),
-        t_sa0,
-        water_k,
-        hv,
-        ph.vav_discharge_above_water,
-    )
-    discharge = np.take_along_axis(discharge_by_mode, mode_index, axis=1)
-    q_zone = devices.vav_heat(damper, discharge, zone_pre, hv)
+    # Execute: the solve (with the previous step's VAV heat in sbsim), the shuffle.
     solve_q = state.zone_q if ph.heat_lag_one_step else q_zone
     temp, iterations, last_delta = th.advance(state.temp, solve_q, t_inf0, state.shuffle_rngs)
-    state.temp = temp
-    state.zone_q = q_zone
-    flow = devices.ahu_flow(damper, hv)
-    water_flow = (valve * hv.vav_max_water_flow).sum(axis=1)
-    if ph.boiler_return_from_discharge_air:
-        return_k = devices.boiler_return_temp(valve, discharge)
-    else:
-        reheat = valve * hv.vav_max_water_flow * WATER_HEAT_CAPACITY * (water_k[:, None] - t_sa0[:, None])
-        return_k = devices.boiler_return_temp_water_side(valve, t_sa0, water_k, reheat, hv)
+    state.temp, state.zone_q = temp, q_zone
     state.k = k + 1
 
-    # Observation at t_{k+1}: the boiler sensor ramps; occupancy was drawn at reset.
-    begin = state.water_sensor
-    state.water_sensor = devices.ramp_water_sensor(begin, water_k, np.full(batch, dt), hv)
-    state.tank_change = state.water_sensor - begin
-    occ_obs = exo.occupancy_obs[nxt].astype(np.float64)
-
-    # Reward at t_{k+1}.
+    # Observation and reward at t_{k+1}: the boiler sensor ramps (occupancy was drawn at reset).
     zone_post = state.zone_temp = th.zone_means(temp)
-    comfort1 = exo.comfort[nxt]
     heat_sp1, cool_sp1 = exo.heat_sp_k[nxt], exo.cool_sp_k[nxt]
-    occ = exo.occupancy_reward[now].astype(np.float64)
-    t_rec1 = th.recirculation(temp, t_inf1)
-    t_mix1, t_sa1 = devices.ahu_supply_air(t_rec1, t_inf1, air_k, hv)
-    blower = devices.blower_power(flow, hv)
-    q_ahu = devices.ahu_thermal_power(flow, t_sa1, t_mix1)
-    pump = devices.pump_power(water_flow, hv)
-    supply_water = np.where(water_k > return_k, water_k, return_k)
-    below = supply_water < t_inf1
+    occupancy = exo.occupancy_reward[now]
+    t_rec1 = state.t_rec = th.recirculation(temp, t_inf1)
+    acc, occupied, violations, exponents = accounting(batch)(
+        zone_post, occupancy, exo.occupancy_obs[nxt], heat_sp1, cool_sp1, t_rec1, t_inf1, air_k, water_k, flow,
+        water_flow, return_k, state.water_sensor, exo.price_e[now], exo.price_g[now], exo.co2_e[now], c,
+    )  # fmt: skip
+    # numpy's exp, as the reward has always used (its SIMD exp is not libm's, bit for bit).
+    exp_values = np.exp(exponents) if violations.any() else exponents
+    reward_into(batch)(acc, zone_post, occupancy, heat_sp1, cool_sp1, exp_values, c)
+    a = dict(zip(ACCOUNTING_ROWS, acc, strict=True))
+    state.water_sensor, state.tank_change = a["water_sensor_k"], a["tank_change_k"]
+    below = a["supply_water_k"] < t_inf1
     if below.any():
         b = int(np.flatnonzero(below)[0])
-        raise WaterBelowOutsideError(supply_water[b], t_inf1[b], iso_utc(t1[b]), b)
-    flow_heat = WATER_HEAT_CAPACITY * water_flow * (supply_water - return_k)
-    tank_loss = devices.tank_loss_coefficient(hv) * (supply_water - t_inf1)
-    tank_mass = hv.tank_water_capacity_m3 * (1.0 if ph.boiler_tank_without_density else 1000.0)
-    tank_heat = WATER_HEAT_CAPACITY * tank_mass * state.tank_change / dt
-    gas = np.maximum(flow_heat + tank_loss + tank_heat, 0.0)
-    electricity = blower + np.abs(q_ahu) + pump
-
-    price_e, price_g, co2_e = exo.price_e[now], exo.price_g[now], exo.co2_e[now]
-    co2_g = tariffs.gas_co2_kg_per_j()
-    rc = building.reward
-    elec_c = np.minimum(electricity, rc.max_electricity_rate_w)
-    gas_c = np.minimum(gas, rc.max_natural_gas_rate_w)
-    c2 = (price_e * elec_c + price_g * gas_c) / (
-        price_e * rc.max_electricity_rate_w + price_g * rc.max_natural_gas_rate_w
-    )
-    c3 = (co2_e * elec_c + co2_g * gas_c) / (co2_e * rc.max_electricity_rate_w + co2_g * rc.max_natural_gas_rate_w)
-    c1, productivity = productivity_regret(zone_post, occ, heat_sp1, cool_sp1, dt, rc)
-    occupied = occ > 0
-    outside = (zone_post < heat_sp1[:, None]) | (zone_post > cool_sp1[:, None])
+        raise WaterBelowOutsideError(a["supply_water_k"][b], t_inf1[b], iso_utc(t1[b]), b)
 
     return {
         "t_start": t0,
@@ -349,44 +315,49 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
         "t_supply_air_solve": t_sa0,
         "outside_temp_reward": t_inf1,
         "t_rec_reward": t_rec1,
-        "t_mix_reward": t_mix1,
-        "t_supply_air_reward": t_sa1,
+        "t_mix_reward": a["t_mix_reward"],
+        "t_supply_air_reward": a["t_supply_air_reward"],
         "water_setpoint_k": water_k,
         "water_clipped": clipped,
         "air_setpoint_k": air_k,
         "zone_temp_pre": zone_pre,
         "zone_temp_post": zone_post,
-        "tstat_mode": state.mode.copy(),
+        "mean_zone_temp_k": a["mean_zone_temp_k"],
+        "min_zone_temp_k": a["min_zone_temp_k"],
+        "max_zone_temp_k": a["max_zone_temp_k"],
+        "tstat_mode": mode.copy(),
         "damper": damper,
         "reheat_valve": valve,
         "q_zone_w": q_zone,
         "zone_discharge_air_temp": discharge,
         "ahu_air_flow": flow,
-        "blower_power_w": blower,
-        "q_ahu_w": q_ahu,
-        "pump_power_w": pump,
-        "boiler_gas_w": gas,
-        "electricity_rate_w": electricity,
+        "blower_power_w": a["blower_power_w"],
+        "q_ahu_w": a["q_ahu_w"],
+        "pump_power_w": a["pump_power_w"],
+        "boiler_gas_w": a["boiler_gas_w"],
+        "electricity_rate_w": a["electricity_rate_w"],
         "boiler_return_water_temp": return_k,
         "boiler_total_water_flow": water_flow,
-        "boiler_heating_request_count": valve.sum(axis=1),
+        "boiler_heating_request_count": requests,
         "boiler_supply_water_sensor": state.water_sensor.copy(),
-        "occupancy_obs": occ_obs,
-        "occupancy_reward": occ,
+        "occupancy_obs": exo.occupancy_obs[nxt],
+        "occupancy_reward": occupancy,
+        "occupants_obs": a["occupants_obs"],
+        "occupants_reward": a["occupants_reward"],
         "comfort_mode_tk": comfort0,
-        "comfort_mode_tk1": comfort1,
+        "comfort_mode_tk1": exo.comfort[nxt],
         "heating_sp_reward": heat_sp1,
         "cooling_sp_reward": cool_sp1,
-        "C1": c1,
-        "C2": c2,
-        "C3": c3,
-        "reward": regret_reward(c1, c2, c3, occ, rc),
-        "electricity_cost_usd": price_e * electricity * dt,
-        "electricity_cost_capped_usd": price_e * elec_c * dt,
-        "gas_cost_usd": price_g * gas * dt,
-        "co2_kg": (co2_e * electricity + co2_g * gas) * dt,
-        "co2_capped_kg": (co2_e * elec_c + co2_g * gas_c) * dt,
-        "productivity_usd": productivity,
-        "occupied_zones": occupied.sum(axis=1),
-        "comfort_violations": (occupied & outside).sum(axis=1),
+        "C1": a["C1"],
+        "C2": a["C2"],
+        "C3": a["C3"],
+        "reward": a["reward"],
+        "electricity_cost_usd": a["electricity_cost_usd"],
+        "electricity_cost_capped_usd": a["electricity_cost_capped_usd"],
+        "gas_cost_usd": a["gas_cost_usd"],
+        "co2_kg": a["co2_kg"],
+        "co2_capped_kg": a["co2_capped_kg"],
+        "productivity_usd": a["productivity_usd"],
+        "occupied_zones": occupied,
+        "comfort_violations": violations,
     }

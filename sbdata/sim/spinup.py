@@ -44,5 +44,6 @@ def conditioned_spinup(
         step(building, state, 310.0, 285.0)
         building.thermal.set_zone_means(state.temp, hold)
         state.zone_temp = building.thermal.zone_means(state.temp)
+        state.t_rec = building.thermal.recirculation(state.temp, state.exo.outside_k[:, int(state.k[0])])
         state.mode[:] = 0
     return state.temp[0].copy()

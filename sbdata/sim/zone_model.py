@@ -20,14 +20,11 @@ from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
+from numba import prange
 from scipy import ndimage
 
 from sbdata.sim.floorplan import FloorPlan
-
-try:  # scipy's own CSR x dense kernel, called directly: the `@` operator costs ~15 µs of checks per call
-    from scipy.sparse._sparsetools import csr_matvecs as _csr_matvecs
-except ImportError:  # pragma: no cover - a scipy that moved it
-    _csr_matvecs = None
+from sbdata.sim.jit import batch_kernel, kernel
 
 LAYER_EDGES_CELLS = (5, 20)
 WALL_LAYER = 3  # exterior wall behind the shell
@@ -146,13 +143,47 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
     return (m + m.T).astype(bool).tocsr()
 
 
-def csr_times(a: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
-    """a @ x for a C-contiguous float64 (n, B) x; each output sums its row's terms in stored order."""
-    if _csr_matvecs is None:
-        return a @ x
-    out = np.zeros((a.shape[0], x.shape[1]))
-    _csr_matvecs(a.shape[0], a.shape[1], x.shape[1], a.indptr, a.indices, a.data, x.ravel(), out.ravel())
+@kernel
+def _csr_row_into(row, indptr, indices, data, x, i):
+    """row (B,) += row i of a CSR matrix times x (cols, B), its terms summed in stored order."""
+    if x.shape[1] == 1:  # one building: a scalar loop, the same sum
+        s = 0.0
+        for jj in range(indptr[i], indptr[i + 1]):
+            s += data[jj] * x[indices[jj], 0]
+        row[0] += s
+        return
+    for jj in range(indptr[i], indptr[i + 1]):
+        a, xj = data[jj], x[indices[jj]]
+        for b in range(row.shape[0]):  # contiguous over the batch: vectorised
+            row[b] += a * xj[b]
+
+
+@batch_kernel
+def csr_times(indptr, indices, data, x):
+    """(rows, B) product of a CSR matrix with x (cols, B); each output sums its row's terms in stored order."""
+    out = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    for i in prange(out.shape[0]):
+        _csr_row_into(out[i], indptr, indices, data, x, i)
     return out
+
+
+@batch_kernel
+def advance_nodes(indptr, indices, data, x, gain, node_zone, e, c, zone_q, outside_k, with_constant):
+    """x' = A x + gain q[zone] + e T_inf (+ c) of nodes x (n, B) with zone heat q (Z, B); (n, B) K."""
+    new = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    for i in prange(new.shape[0]):
+        row = new[i]
+        _csr_row_into(row, indptr, indices, data, x, i)
+        if gain[i] != 0.0:
+            qz = zone_q[node_zone[i]]
+            for b in range(row.shape[0]):
+                row[b] += gain[i] * qz[b]
+        for b in range(row.shape[0]):
+            row[b] += e[i] * outside_k[b]
+        if with_constant:
+            for b in range(row.shape[0]):
+                row[b] += c[i]
+    return new
 
 
 def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndarray:
@@ -174,8 +205,7 @@ class ZoneModel:
     n_zones: int
     zone_mean: sp.csr_matrix  # (Z, n): zone means = zone_mean @ x
     rec: sp.csr_matrix  # (1, n): return-air weights
-    heat_gain: np.ndarray  # (n,) K per W of the node's zone heat
-    heated_nodes: np.ndarray  # indices of the nodes with a heat gain
+    heat_gain: np.ndarray  # (n,) K per W of the node's zone heat (0 for nodes without)
 
     fidelity = "zone"
 
@@ -206,7 +236,6 @@ class ZoneModel:
             zone_mean=mean,
             rec=sp.csr_matrix(params.rec_weight[None, :]),
             heat_gain=gain,
-            heated_nodes=np.flatnonzero(gain != 0),
         )
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
@@ -231,29 +260,29 @@ class ZoneModel:
         return x
 
     # The state is kept as an F-ordered (B, n) array, i.e. a C-ordered (n, B) one transposed, so the
-    # sparse products below run over contiguous columns. Sparse products sum each row's terms in one
-    # fixed order whatever the batch size, so a building steps identically alone or in a batch
-    # (dense BLAS products do not promise that).
+    # sparse products below run over contiguous batch rows. Sparse products sum each row's terms in one
+    # fixed order whatever the batch size, so a building steps identically alone or in a batch (dense
+    # BLAS products do not promise that).
 
     def zone_means(self, x: np.ndarray) -> np.ndarray:
         """Mean air temperature of every zone (B, Z), K."""
-        return np.ascontiguousarray(csr_times(self.zone_mean, np.ascontiguousarray(x.T)).T)
+        m = self.zone_mean
+        return np.ascontiguousarray(csr_times(x.shape[0])(m.indptr, m.indices, m.data, np.ascontiguousarray(x.T)).T)
 
     def recirculation(self, x: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
         """Air-handler return temperature (B,), K."""
-        p = self.params
-        return csr_times(self.rec, np.ascontiguousarray(x.T))[0] + p.rec_out * outside_k + p.rec_const
+        p, r = self.params, self.rec
+        mean = csr_times(x.shape[0])(r.indptr, r.indices, r.data, np.ascontiguousarray(x.T))[0]
+        return mean + p.rec_out * outside_k + p.rec_const
 
     def advance(
         self, x: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One step: (new nodes, zeros for Jacobi iterations, zeros for the last increment)."""
         p = self.params
-        new = csr_times(p.a, np.ascontiguousarray(x.T))  # (n, B)
-        heated = self.heated_nodes
-        new[heated] += self.heat_gain[heated, None] * np.ascontiguousarray(zone_q.T)[p.node_zone[heated]]
-        new += p.e[:, None] * outside_k[None, :]
-        if p.c.any():
-            new += p.c[:, None]
+        new = advance_nodes(x.shape[0])(
+            p.a.indptr, p.a.indices, p.a.data, np.ascontiguousarray(x.T), self.heat_gain, p.node_zone, p.e, p.c,
+            np.ascontiguousarray(zone_q.T), outside_k, bool(p.c.any()),
+        )  # fmt: skip
         zeros = np.zeros(x.shape[0])
         return new.T, zeros, zeros

@@ -1,0 +1,376 @@
+"""The batched device and accounting loops of one simulator step, compiled with numba.
+
+`hvac_setup` runs the thermostats, VAVs and air handler before the thermal solve; `accounting`
+runs the air handler, fans, pump, boiler, costs and comfort counts after it, and `reward` the
+productivity regret and the reward. They loop over B buildings and Z zones calling the scalar
+functions of `sbdata.sim.devices` and `sbdata.sim.reward`, so both fidelities share them. Sums
+over zones use `pairwise_sum`, numpy's own summation order, so every number is the same bits as
+numpy's array expressions of the same formulas, whatever the batch.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import prange
+
+from sbdata.sim import devices, tariffs
+from sbdata.sim import reward as rw
+from sbdata.sim.config import WATER_HEAT_CAPACITY, HvacConfig, RewardConfig
+from sbdata.sim.jit import batch_kernel, pairwise_sum
+from sbdata.sim.physics import Physics
+
+
+class StepConstants(NamedTuple):
+    """Everything constant a step needs (SI units). The kernels take it as a float array (flags 0 or 1),
+    indexed by the upper-case names below: numba unboxes an array ~20x faster than a named tuple."""
+
+    dt_s: float
+    max_air_flow: float  # per VAV, kg/s
+    max_water_flow: float  # per VAV, kg/s
+    recirculation: float
+    ahu_cooling_sp_k: float
+    ahu_max_air_flow: float
+    fan_pressure_pa: float
+    fan_efficiency: float
+    pump_head_m: float
+    pump_efficiency: float
+    heating_rate_k_per_min: float
+    cooling_rate_k_per_min: float
+    tank_loss_w_per_k: float
+    tank_mass_kg: float
+    max_electricity_w: float
+    max_gas_w: float
+    gas_co2_kg_per_j: float
+    vav_discharge_above_water: float  # flag
+    boiler_return_from_discharge_air: float  # flag
+    max_productivity_per_hour: float  # $/person/h
+    min_productivity_per_hour: float
+    productivity_midpoint_delta_k: float
+    productivity_decay_stiffness: float  # 1/K
+    weight_productivity: float
+    weight_energy: float
+    weight_carbon: float
+    unoccupied_weight_productivity: float  # the weights with nobody in the building
+    unoccupied_weight_energy: float
+    unoccupied_weight_carbon: float
+
+
+# Index of each constant in the array the kernels take.
+(
+    DT_S,
+    MAX_AIR_FLOW,
+    MAX_WATER_FLOW,
+    RECIRCULATION,
+    AHU_COOLING_SP_K,
+    AHU_MAX_AIR_FLOW,
+    FAN_PRESSURE_PA,
+    FAN_EFFICIENCY,
+    PUMP_HEAD_M,
+    PUMP_EFFICIENCY,
+    HEATING_RATE_K_PER_MIN,
+    COOLING_RATE_K_PER_MIN,
+    TANK_LOSS_W_PER_K,
+    TANK_MASS_KG,
+    MAX_ELECTRICITY_W,
+    MAX_GAS_W,
+    GAS_CO2_KG_PER_J,
+    VAV_DISCHARGE_ABOVE_WATER,
+    BOILER_RETURN_FROM_DISCHARGE_AIR,
+    MAX_PRODUCTIVITY_PER_HOUR,
+    MIN_PRODUCTIVITY_PER_HOUR,
+    PRODUCTIVITY_MIDPOINT_DELTA_K,
+    PRODUCTIVITY_DECAY_STIFFNESS,
+    WEIGHT_PRODUCTIVITY,
+    WEIGHT_ENERGY,
+    WEIGHT_CARBON,
+    UNOCCUPIED_WEIGHT_PRODUCTIVITY,
+    UNOCCUPIED_WEIGHT_ENERGY,
+    UNOCCUPIED_WEIGHT_CARBON,
+) = range(29)
+
+
+def step_constants(dt_s: float, hv: HvacConfig, ph: Physics, rc: RewardConfig) -> StepConstants:
+    """The `StepConstants` of a building's configuration; `np.array(...)` of it is what the kernels take."""
+    weights = (float(rc.productivity_weight), float(rc.energy_cost_weight), float(rc.carbon_emission_weight))
+    unoccupied = weights if rc.unoccupied_weights is None else tuple(float(w) for w in rc.unoccupied_weights)
+    return StepConstants(
+        dt_s=float(dt_s),
+        max_air_flow=hv.vav_max_air_flow,
+        max_water_flow=hv.vav_max_water_flow,
+        recirculation=hv.ahu_recirculation,
+        ahu_cooling_sp_k=hv.ahu_cooling_setpoint_k,
+        ahu_max_air_flow=hv.ahu_max_air_flow,
+        fan_pressure_pa=hv.ahu_fan_pressure_pa,
+        fan_efficiency=hv.ahu_fan_efficiency,
+        pump_head_m=hv.boiler_pump_head_m,
+        pump_efficiency=hv.boiler_pump_efficiency,
+        heating_rate_k_per_min=hv.boiler_heating_rate_k_per_min,
+        cooling_rate_k_per_min=hv.boiler_cooling_rate_k_per_min,
+        tank_loss_w_per_k=devices.tank_loss_coefficient(hv),
+        tank_mass_kg=hv.tank_water_capacity_m3 * (1.0 if ph.boiler_tank_without_density else 1000.0),
+        max_electricity_w=float(rc.max_electricity_rate_w),
+        max_gas_w=float(rc.max_natural_gas_rate_w),
+        gas_co2_kg_per_j=float(tariffs.gas_co2_kg_per_j()),
+        vav_discharge_above_water=float(ph.vav_discharge_above_water),
+        boiler_return_from_discharge_air=float(ph.boiler_return_from_discharge_air),
+        max_productivity_per_hour=float(rc.max_productivity_per_hour),
+        min_productivity_per_hour=float(rc.min_productivity_per_hour),
+        productivity_midpoint_delta_k=float(rc.productivity_midpoint_delta_k),
+        productivity_decay_stiffness=float(rc.productivity_decay_stiffness),
+        weight_productivity=weights[0],
+        weight_energy=weights[1],
+        weight_carbon=weights[2],
+        unoccupied_weight_productivity=unoccupied[0],
+        unoccupied_weight_energy=unoccupied[1],
+        unoccupied_weight_carbon=unoccupied[2],
+    )
+
+
+@batch_kernel
+def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_before, t_rec, t_inf, water_k, air_k, c):
+    """Thermostats, VAVs and air handler at t_k from the pre-solve zone means (B, Z) (K).
+
+    Returns (mode, damper, valve, discharge K, zone heat W) of shape (B, Z) and (mixed air K,
+    supply air K, AHU flow kg/s, water flow kg/s, return water K, heating requests) of shape (B,).
+    """
+    nb, nz = zone_temp.shape
+    new_mode = np.empty((nb, nz), np.int8)
+    damper = np.empty((nb, nz))
+    valve = np.empty((nb, nz))
+    discharge = np.empty((nb, nz))
+    heat = np.empty((nb, nz))
+    t_mix = np.empty(nb)
+    t_sa = np.empty(nb)
+    flow = np.empty(nb)
+    water_flow = np.empty(nb)
+    return_k = np.empty(nb)
+    requests = np.empty(nb)
+    for b in prange(nb):
+        by_mode = np.empty(4)
+        terms = np.empty(nz)
+        t_mix[b] = devices.ahu_mixed_air(t_rec[b], t_inf[b], c[RECIRCULATION])
+        t_sa[b] = devices.ahu_supply_air(t_mix[b], air_k[b], c[AHU_COOLING_SP_K])
+        for m in range(4):  # every VAV is in one of four modes: its discharge is one of four numbers
+            by_mode[m] = devices.vav_discharge(
+                devices.vav_damper(m),
+                devices.vav_valve(m),
+                t_sa[b],
+                water_k[b],
+                c[MAX_AIR_FLOW],
+                c[MAX_WATER_FLOW],
+                c[VAV_DISCHARGE_ABOVE_WATER] != 0.0,
+            )
+        for z in range(nz):
+            m = devices.thermostat_mode(
+                mode[b, z], zone_temp[b, z], heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b]
+            )
+            new_mode[b, z] = m
+            damper[b, z] = devices.vav_damper(m)
+            valve[b, z] = devices.vav_valve(m)
+            discharge[b, z] = by_mode[m]
+            heat[b, z] = devices.vav_heat(damper[b, z], by_mode[m], zone_temp[b, z], c[MAX_AIR_FLOW])
+        for z in range(nz):
+            terms[z] = damper[b, z] * c[MAX_AIR_FLOW]
+        flow[b] = min(pairwise_sum(terms, 0, nz), c[AHU_MAX_AIR_FLOW])
+        for z in range(nz):
+            terms[z] = valve[b, z] * c[MAX_WATER_FLOW]
+        water_flow[b] = pairwise_sum(terms, 0, nz)
+        requests[b] = pairwise_sum(valve[b], 0, nz)
+        if c[BOILER_RETURN_FROM_DISCHARGE_AIR] != 0.0:  # sbsim: the valve-weighted mean discharge *air* temperature
+            for z in range(nz):
+                terms[z] = valve[b, z] * discharge[b, z]
+            return_k[b] = pairwise_sum(terms, 0, nz) / (requests[b] + 1e-6)
+        else:
+            for z in range(nz):
+                terms[z] = valve[b, z] * c[MAX_WATER_FLOW] * WATER_HEAT_CAPACITY * (water_k[b] - t_sa[b])
+            return_k[b] = devices.boiler_return_water_side(
+                water_k[b], t_sa[b], pairwise_sum(terms, 0, nz), water_flow[b]
+            )
+    return new_mode, damper, valve, discharge, heat, t_mix, t_sa, flow, water_flow, return_k, requests
+
+
+# Rows of the (rows, B) array `accounting` returns: per-building outputs of the step (W, USD, kg CO2
+# over the step; K; people).
+ACCOUNTING_ROWS = (
+    "water_sensor_k",
+    "tank_change_k",
+    "t_mix_reward",
+    "t_supply_air_reward",
+    "blower_power_w",
+    "q_ahu_w",
+    "pump_power_w",
+    "boiler_gas_w",
+    "electricity_rate_w",
+    "supply_water_k",
+    "C2",
+    "C3",
+    "electricity_cost_usd",
+    "electricity_cost_capped_usd",
+    "gas_cost_usd",
+    "co2_kg",
+    "co2_capped_kg",
+    "mean_zone_temp_k",
+    "min_zone_temp_k",
+    "max_zone_temp_k",
+    "occupants_reward",
+    "occupants_obs",
+    "C1",
+    "productivity_usd",
+    "reward",
+)
+(
+    WATER_SENSOR,
+    TANK_CHANGE,
+    T_MIX,
+    T_SA,
+    BLOWER,
+    Q_AHU,
+    PUMP,
+    GAS,
+    ELECTRICITY,
+    SUPPLY_WATER,
+    C2,
+    C3,
+    ELECTRICITY_COST,
+    ELECTRICITY_COST_CAPPED,
+    GAS_COST,
+    CO2,
+    CO2_CAPPED,
+    ZONE_MEAN,
+    ZONE_MIN,
+    ZONE_MAX,
+    OCCUPANTS,
+    OCCUPANTS_OBS,
+    C1,
+    PRODUCTIVITY,
+    REWARD,
+) = range(len(ACCOUNTING_ROWS))
+
+
+@batch_kernel
+def accounting(
+    zone_temp,
+    occupancy,
+    occupancy_obs,
+    heating_sp,
+    cooling_sp,
+    t_rec,
+    t_inf,
+    air_k,
+    water_k,
+    flow,
+    water_flow,
+    return_k,
+    water_sensor,
+    price_e,
+    price_g,
+    co2_e,
+    c,
+):
+    """Boiler sensor, energy, cost, comfort and reward accounting at t_{k+1} from the post-solve zone means (B, Z).
+
+    occupancy / occupancy_obs: occupants per zone (B, Z) for the reward and the observation;
+    water_sensor: the boiler's supply-water sensor before the step (B,). Returns the (rows, B)
+    array of `ACCOUNTING_ROWS`, (occupied zones, occupied zones outside the window) as (B,) int
+    arrays, and the productivity-decay exponents of those zones outside the window (B, Z): building
+    b's in its first `violations[b]` columns, zeros elsewhere. The C1, productivity and reward rows
+    are left for `reward_into`, which needs their exponentials.
+    """
+    nb, nz = zone_temp.shape
+    out = np.empty((len(ACCOUNTING_ROWS), nb))
+    occupied = np.zeros(nb, np.int64)
+    violations = np.zeros(nb, np.int64)
+    exponents = np.zeros((nb, nz))
+    dt = c[DT_S]
+    for b in prange(nb):
+        terms = np.empty(nz)
+        m = 0
+        sensor = devices.ramp_water_sensor(
+            water_sensor[b], water_k[b], dt, c[HEATING_RATE_K_PER_MIN], c[COOLING_RATE_K_PER_MIN]
+        )
+        tank_change = sensor - water_sensor[b]
+        t_mix = devices.ahu_mixed_air(t_rec[b], t_inf[b], c[RECIRCULATION])
+        t_sa = devices.ahu_supply_air(t_mix, air_k[b], c[AHU_COOLING_SP_K])
+        blower = devices.blower_power(flow[b], c[FAN_PRESSURE_PA], c[FAN_EFFICIENCY], c[RECIRCULATION])
+        q_ahu = devices.ahu_thermal_power(flow[b], t_sa, t_mix)
+        pump = devices.pump_power(water_flow[b], c[PUMP_HEAD_M], c[PUMP_EFFICIENCY])
+        supply = devices.boiler_supply_water(water_k[b], return_k[b])
+        gas = devices.boiler_gas(
+            supply, return_k[b], water_flow[b], t_inf[b], tank_change, c[TANK_LOSS_W_PER_K], c[TANK_MASS_KG], dt
+        )
+        electricity = blower + abs(q_ahu) + pump
+        elec_capped = min(electricity, c[MAX_ELECTRICITY_W])
+        gas_capped = min(gas, c[MAX_GAS_W])
+        co2_g = c[GAS_CO2_KG_PER_J]
+        out[WATER_SENSOR, b] = sensor
+        out[TANK_CHANGE, b] = tank_change
+        out[T_MIX, b] = t_mix
+        out[T_SA, b] = t_sa
+        out[BLOWER, b] = blower
+        out[Q_AHU, b] = q_ahu
+        out[PUMP, b] = pump
+        out[GAS, b] = gas
+        out[ELECTRICITY, b] = electricity
+        out[SUPPLY_WATER, b] = supply
+        out[C2, b] = rw.capped_term(elec_capped, gas_capped, price_e[b], price_g[b], c[MAX_ELECTRICITY_W], c[MAX_GAS_W])
+        out[C3, b] = rw.capped_term(elec_capped, gas_capped, co2_e[b], co2_g, c[MAX_ELECTRICITY_W], c[MAX_GAS_W])
+        out[ELECTRICITY_COST, b] = price_e[b] * electricity * dt
+        out[ELECTRICITY_COST_CAPPED, b] = price_e[b] * elec_capped * dt
+        out[GAS_COST, b] = price_g[b] * gas * dt
+        out[CO2, b] = (co2_e[b] * electricity + co2_g * gas) * dt
+        out[CO2_CAPPED, b] = (co2_e[b] * elec_capped + co2_g * gas_capped) * dt
+        low, high, people, people_obs = np.inf, -np.inf, 0, 0
+        for z in range(nz):
+            t = zone_temp[b, z]
+            terms[z] = t
+            low, high = min(low, t), max(high, t)
+            people += occupancy[b, z]
+            people_obs += occupancy_obs[b, z]
+            if occupancy[b, z] > 0:
+                occupied[b] += 1
+                if t < heating_sp[b] or t > cooling_sp[b]:
+                    delta, stiffness = c[PRODUCTIVITY_MIDPOINT_DELTA_K], c[PRODUCTIVITY_DECAY_STIFFNESS]
+                    exponents[b, m] = rw.comfort_exponent(t, heating_sp[b], cooling_sp[b], delta, stiffness)
+                    m += 1
+        violations[b] = m
+        out[ZONE_MEAN, b] = pairwise_sum(terms, 0, nz) / nz
+        out[ZONE_MIN, b] = low
+        out[ZONE_MAX, b] = high
+        out[OCCUPANTS, b] = people
+        out[OCCUPANTS_OBS, b] = people_obs
+    return out, occupied, violations, exponents
+
+
+@batch_kernel
+def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exp_values, c):
+    """Write C1, productivity ($) and the reward into `accounting`'s rows from the zone means and occupants (B, Z).
+
+    exp_values: exp of `accounting`'s exponents (B, Z), in its layout.
+    """
+    nb, nz = zone_temp.shape
+    hours = c[DT_S] / 3600.0
+    p_max = c[MAX_PRODUCTIVITY_PER_HOUR]
+    for b in prange(nb):
+        terms = np.empty(nz)
+        people_terms = np.empty(nz)
+        m = 0
+        for z in range(nz):
+            t, occ = zone_temp[b, z], np.float64(occupancy[b, z])
+            p = p_max
+            if occ > 0 and (t < heating_sp[b] or t > cooling_sp[b]):
+                p = rw.zone_productivity(t, heating_sp[b], cooling_sp[b], exp_values[b, m], p_max)
+                m += 1
+            terms[z] = p * occ * hours
+            people_terms[z] = occ
+        people = pairwise_sum(people_terms, 0, nz)
+        c1, out[PRODUCTIVITY, b] = rw.productivity_regret(
+            pairwise_sum(terms, 0, nz), people, hours, p_max, c[MIN_PRODUCTIVITY_PER_HOUR]
+        )
+        out[C1, b] = c1
+        if people > 0:
+            w = (c[WEIGHT_PRODUCTIVITY], c[WEIGHT_ENERGY], c[WEIGHT_CARBON])
+        else:
+            w = (c[UNOCCUPIED_WEIGHT_PRODUCTIVITY], c[UNOCCUPIED_WEIGHT_ENERGY], c[UNOCCUPIED_WEIGHT_CARBON])
+        out[REWARD, b] = rw.regret_reward(c1, out[C2, b], out[C3, b], w[0], w[1], w[2])

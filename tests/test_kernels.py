@@ -1,0 +1,126 @@
+"""The numba kernels: numpy's numbers bit for bit, RandomState's draws, and serial == parallel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sbdata.env import SB1VectorEnv
+from sbdata.sim.config import OccupancyConfig
+from sbdata.sim.jit import pairwise_sum
+from sbdata.sim.occupancy import event_probability, occupancy_trace
+from sbdata.sim.simulator import step
+
+from .conftest import SB1_START_UTC
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 126, 128, 129, 130, 257, 1000, 4099])
+def test_pairwise_sum_is_numpys_sum(n):
+    rng = np.random.default_rng(n)
+    a = rng.standard_normal(n + 5) * 10.0 ** rng.uniform(-6, 6, n + 5)
+    assert pairwise_sum(a, 5, n) == a[5:].sum()  # exact: the same additions in the same order
+    assert pairwise_sum(a, 0, n) == a[:n].sum()
+
+
+def reference_occupancy(times, cfg: OccupancyConfig, n_zones, seed, dt=300.0):
+    """sbsim's occupant walk written plainly with numpy's RandomState, query by query (spec §5)."""
+    from sbdata.sim.clock import local_fields
+
+    rng = np.random.RandomState(seed)
+    f = local_fields(times, cfg.time_zone)
+    p_a = event_probability(cfg.earliest_arrival_hour, cfg.latest_arrival_hour, dt)
+    p_d = event_probability(cfg.earliest_departure_hour, cfg.latest_departure_hour, dt)
+    work = np.zeros(n_zones * cfg.occupants_per_zone, bool)
+    out = []
+    for hour, work_day in zip(f["hour"], f["work_day"], strict=True):
+        for o in range(len(work)):
+            if not work_day:
+                work[o] = False
+            elif not work[o] and cfg.earliest_arrival_hour <= hour <= cfg.latest_arrival_hour:
+                work[o] = rng.random_sample() < p_a
+            elif work[o] and hour >= cfg.earliest_departure_hour:
+                work[o] = not rng.random_sample() < p_d
+        out.append(work.reshape(n_zones, -1).sum(axis=1))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", [0, 17321, 2**32 - 1])
+def test_occupancy_draws_are_randomstates(seed):
+    """Two buildings (a Thursday and the Sunday after), two occupants per zone: draw for draw."""
+    cfg = OccupancyConfig(occupants_per_zone=2)
+    n = 288
+    t = SB1_START_UTC + 300.0 * np.arange(n + 1)
+    starts = np.stack([t, t + 3 * 86400.0])
+    obs, reward = occupancy_trace(starts, 300.0, cfg, 6, [seed, seed], double_query=False)
+    for b in range(2):
+        expected = reference_occupancy(starts[b, 1:], cfg, 6, seed)
+        np.testing.assert_array_equal(reward[b], expected)
+        np.testing.assert_array_equal(obs[b, 1:], expected)
+        assert obs[b, 0].sum() == 0
+    assert reward[0].max() == 2 and reward[1].max() == 0  # people on Thursday, nobody on Sunday
+
+
+def test_bad_occupancy_seed_is_named():
+    t = SB1_START_UTC + 300.0 * np.arange(3)[None, :]
+    with pytest.raises(ValueError, match=r"occupancy seeds must be integers in \[0, 2\*\*32 - 1\]"):
+        occupancy_trace(t, 300.0, OccupancyConfig(), 4, [-1], True)
+
+
+def winter_batch(tiny_env, batch):
+    """A winter batch of the tiny plan stepped to 09:10 at minimum action (occupants, heating, zones too cold)."""
+    vec = SB1VectorEnv(num_envs=batch, scenario="sb1-winter", **tiny_env)
+    vec.reset(seed=3)
+    for _ in range(110):
+        vec.step(np.full((batch, 2), -1.0, np.float32))
+    return vec
+
+
+def test_step_outputs_are_numpys_array_expressions(tiny_env):
+    """The kernels' sums and formulas give exactly what numpy's array expressions of them give."""
+    vec = winter_batch(tiny_env, 4)
+    core = vec.core
+    b, hv = core.building, core.building.hvac
+    water, air = np.full(4, 330.0), np.array([285.0, 290.0, 295.0, 300.0])
+    out = step(b, core.state, water, air)
+    zone, damper, valve = out["zone_temp_post"], out["damper"], out["reheat_valve"]
+    assert (out["tstat_mode"] == 1).any() and out["comfort_violations"].any()
+    np.testing.assert_array_equal(out["mean_zone_temp_k"], zone.mean(axis=1))
+    np.testing.assert_array_equal(out["min_zone_temp_k"], zone.min(axis=1))
+    np.testing.assert_array_equal(out["ahu_air_flow"], np.minimum((damper * hv.vav_max_air_flow).sum(axis=1), 8.67))
+    np.testing.assert_array_equal(out["boiler_total_water_flow"], (valve * hv.vav_max_water_flow).sum(axis=1))
+    np.testing.assert_array_equal(out["boiler_heating_request_count"], valve.sum(axis=1))
+    discharge = out["zone_discharge_air_temp"]
+    np.testing.assert_array_equal(
+        out["boiler_return_water_temp"], (valve * discharge).sum(axis=1) / (valve.sum(axis=1) + 1e-6)
+    )
+    q = damper * hv.vav_max_air_flow * 1006.0 * (discharge - out["zone_temp_pre"])
+    np.testing.assert_array_equal(out["q_zone_w"], q)
+    np.testing.assert_array_equal(
+        out["electricity_rate_w"], out["blower_power_w"] + np.abs(out["q_ahu_w"]) + out["pump_power_w"]
+    )
+    occ = out["occupancy_reward"].astype(np.float64)
+    np.testing.assert_array_equal(out["occupants_reward"], occ.sum(axis=1))
+    rc = b.reward
+    lo, hi = out["heating_sp_reward"][:, None], out["cooling_sp_reward"][:, None]
+    kappa, d, p_max = rc.productivity_decay_stiffness, rc.productivity_midpoint_delta_k, rc.max_productivity_per_hour
+    below = p_max / (1.0 + np.exp(-kappa * (zone - (lo - d))))
+    above = p_max * (1.0 - 1.0 / (1.0 + np.exp(-kappa * (zone - (hi + d)))))
+    productivity = np.where(zone < lo, below, np.where(zone > hi, above, p_max))
+    hours = b.dt / 3600.0
+    worst = rc.min_productivity_per_hour * occ.sum(axis=1) * hours
+    actual = np.maximum((productivity * occ * hours).sum(axis=1), worst)
+    np.testing.assert_array_equal(out["productivity_usd"], actual)
+
+
+def test_parallel_kernels_give_the_serial_bits(tiny_env, monkeypatch):
+    """The thread-parallel twins of the kernels step a batch exactly as the serial ones do."""
+    from sbdata.sim import jit
+
+    runs = []
+    for threshold in (1, 10**9):  # every batch kernel parallel, then every one serial
+        monkeypatch.setattr(jit, "PARALLEL_MIN_BATCH", threshold)
+        vec = winter_batch(tiny_env, 5)
+        obs, reward, _, _, info = vec.step(np.zeros((5, 2), np.float32))
+        runs.append((obs, reward, info["C1"], info["boiler_gas_w"], vec.core.state.exo.occupancy_reward))
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
