@@ -18,6 +18,7 @@ from numba import njit
 PARALLEL_MIN_BATCH = 32  # buildings from which a batch kernel runs on numba's threads (NUMBA_NUM_THREADS of them)
 
 kernel = njit(cache=True, error_model="numpy")
+inline_kernel = njit(cache=True, error_model="numpy", inline="always")  # for small helpers called in hot loops
 
 
 @dataclass(frozen=True)

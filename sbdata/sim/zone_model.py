@@ -24,7 +24,7 @@ from numba import prange
 from scipy import ndimage
 
 from sbdata.sim.floorplan import FloorPlan
-from sbdata.sim.jit import batch_kernel, kernel
+from sbdata.sim.jit import batch_kernel, inline_kernel
 
 LAYER_EDGES_CELLS = (5, 20)
 WALL_LAYER = 3  # exterior wall behind the shell
@@ -143,7 +143,7 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
     return (m + m.T).astype(bool).tocsr()
 
 
-@kernel
+@inline_kernel
 def _csr_row_into(row, indptr, indices, data, x, i):
     """row (B,) += row i of a CSR matrix times x (cols, B), its terms summed in stored order."""
     if x.shape[1] == 1:  # one building: a scalar loop, the same sum
@@ -171,6 +171,18 @@ def csr_times(indptr, indices, data, x):
 def advance_nodes(indptr, indices, data, x, gain, node_zone, e, c, zone_q, outside_k, with_constant):
     """x' = A x + gain q[zone] + e T_inf (+ c) of nodes x (n, B) with zone heat q (Z, B); (n, B) K."""
     new = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    if x.shape[1] == 1:  # one building: scalar loops, the same sums (no row views: each costs a refcount)
+        for i in range(new.shape[0]):
+            v = 0.0
+            for jj in range(indptr[i], indptr[i + 1]):
+                v += data[jj] * x[indices[jj], 0]
+            if gain[i] != 0.0:
+                v += gain[i] * zone_q[node_zone[i], 0]
+            v += e[i] * outside_k[0]
+            if with_constant:
+                v += c[i]
+            new[i, 0] = v
+        return new
     for i in prange(new.shape[0]):
         row = new[i]
         _csr_row_into(row, indptr, indices, data, x, i)
