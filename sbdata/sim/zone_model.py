@@ -284,7 +284,7 @@ class ZoneModel:
     def recirculation(self, x: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
         """Air-handler return temperature (B,), K."""
         p, r = self.params, self.rec
-        mean = csr_times(x.shape[0])(r.indptr, r.indices, r.data, np.ascontiguousarray(x.T))[0]
+        mean = csr_times.serial(r.indptr, r.indices, r.data, np.ascontiguousarray(x.T))[0]  # one row: no threads
         return mean + p.rec_out * outside_k + p.rec_const
 
     def advance(
