@@ -1,4 +1,4 @@
-"""Gymnasium environments: `SB1Env` (one building) and `SB1VectorEnv` (B buildings in one numpy step).
+"""Gymnasium environments: `SB1Env` (one building) and `SB1VectorEnv` (B buildings in one batched step).
 
 Both are thin shells over `EnvCore`, which keeps a batch of simulator states and turns actions in
 [-1, 1] into native setpoints, steps, and builds observations and infos. `SB1VectorEnv` follows
@@ -343,7 +343,7 @@ class SB1Env(gym.Env):
 
 
 class SB1VectorEnv(VectorEnv):
-    """B SB1 buildings stepped together in numpy, with gymnasium 1.0's next-step autoreset."""
+    """B SB1 buildings stepped together by the batch kernels, with gymnasium 1.0's next-step autoreset."""
 
     metadata = {"autoreset_mode": "next_step"}
 

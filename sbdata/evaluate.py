@@ -1,6 +1,6 @@
 """Run an environment for whole episodes and total them: the evaluation protocol's day metrics.
 
-`run_episodes` steps a vector env (one numpy batch) with a policy from observations and the env's
+`run_episodes` steps a vector env (one batched step) with a policy from observations and the env's
 clock to actions, and returns one `DayTotals` per episode: cost split into electricity and gas
 (and electricity into fans, AHU thermal and pump), CO2, comfort violation and return.
 """

@@ -4,7 +4,9 @@ One `step` advances B copies of the building by one 300 s step in sbsim's order 
 thermostats and VAVs from the pre-solve zone means at t_k; the new setpoints; the AHU supply air
 from the pre-solve whole-grid mean and T_inf(t_k); the Jacobi solve with the previous step's VAV
 heat; the within-room shuffle; the VAV outputs (the next step's heat); then the observation-time
-boiler sensor and occupancy query at t_k, and the reward-time accounting at t_{k+1}.
+boiler sensor and occupancy query at t_k, and the reward-time accounting at t_{k+1}. The devices,
+accounting and reward run in the compiled batch kernels of `sbdata.sim.step_kernels`; the thermal
+model (the grid, or the fitted zone network) advances the temperatures.
 """
 
 from __future__ import annotations
