@@ -22,6 +22,13 @@ def test_pairwise_sum_is_numpys_sum(n):
     assert pairwise_sum(a, 0, n) == a[:n].sum()
 
 
+def test_step_constant_indices_follow_the_named_tuple():
+    from sbdata.sim import step_kernels
+
+    for i, name in enumerate(step_kernels.StepConstants._fields):
+        assert getattr(step_kernels, name.upper()) == i, name
+
+
 def reference_occupancy(times, cfg: OccupancyConfig, n_zones, seed, dt=300.0):
     """sbsim's occupant walk written plainly with numpy's RandomState, query by query (spec §5)."""
     from sbdata.sim.clock import local_fields

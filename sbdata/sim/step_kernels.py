@@ -1,7 +1,7 @@
 """The batched device and accounting loops of one simulator step, compiled with numba.
 
 `hvac_setup` runs the thermostats, VAVs and air handler before the thermal solve; `accounting`
-runs the air handler, fans, pump, boiler, costs and comfort counts after it, and `reward` the
+runs the air handler, fans, pump, boiler, costs and comfort counts after it, and `reward_into` the
 productivity regret and the reward. They loop over B buildings and Z zones calling the scalar
 functions of `sbdata.sim.devices` and `sbdata.sim.reward`, so both fidelities share them. Sums
 over zones use `pairwise_sum`, numpy's own summation order, so every number is the same bits as
