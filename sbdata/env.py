@@ -212,7 +212,7 @@ class EnvCore:
         rows = t[:1] if (t == t[0]).all() else t
         self.time = time_features(rows.ravel(), self.config.observation).reshape(rows.shape[0], rows.shape[1], -1)
         r = Readings(
-            time=self._time_at(0),
+            time=self.time[:, 0],
             outside_k=s.exo.outside_k[:, 0],
             ahu_flow=np.zeros(b),
             ahu_max_flow=hv.ahu_max_air_flow,
@@ -229,10 +229,6 @@ class EnvCore:
             occupancy_normalization=self.config.occupancy_normalization,
         )
         return observe(r, self.config.observation)
-
-    def _time_at(self, k: int) -> np.ndarray:
-        """(B or 1, features) time features of observation time t_k."""
-        return self.time[:, k]
 
     def done(self) -> np.ndarray:
         return self.state.k >= self.n_steps
@@ -253,7 +249,7 @@ class EnvCore:
         hv = self.building.hvac
         obs = observe(
             Readings(
-                time=self._time_at(k0),
+                time=self.time[:, k0],
                 outside_k=out["outside_temp_reward"],
                 ahu_flow=out["ahu_air_flow"],
                 ahu_max_flow=hv.ahu_max_air_flow,

@@ -22,11 +22,12 @@ def test_pairwise_sum_is_numpys_sum(n):
     assert pairwise_sum(a, 0, n) == a[:n].sum()
 
 
-def test_step_constant_indices_follow_the_named_tuple():
+def test_kernel_indices_follow_their_names():
     from sbdata.sim import step_kernels
 
-    for i, name in enumerate(step_kernels.StepConstants._fields):
-        assert getattr(step_kernels, name.upper()) == i, name
+    for names in (step_kernels.StepConstants._fields, step_kernels.ACCOUNTING_ROWS):
+        for i, name in enumerate(names):
+            assert getattr(step_kernels, name.upper()) == i, name
 
 
 def reference_occupancy(times, cfg: OccupancyConfig, n_zones, seed, dt=300.0):

@@ -59,7 +59,7 @@ def occupancy_trace(
     reward = np.empty((b, n, n_zones), np.uint8)
     if not double_query:
         obs[:, 0] = 0
-    _run_queries(times, dt, cfg, n_zones, seeds, to_obs, to_reward, obs, reward)
+    _run_queries(times, dt, cfg, seeds, to_obs, to_reward, obs, reward)
     return obs, reward
 
 
@@ -67,7 +67,6 @@ def _run_queries(
     times: np.ndarray,
     dt: float,
     cfg: OccupancyConfig,
-    n_zones: int,
     seeds: list[int],
     to_obs: np.ndarray,
     to_reward: np.ndarray,

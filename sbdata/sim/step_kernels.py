@@ -192,7 +192,7 @@ def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_bef
 
 
 # Rows of the (rows, B) array `accounting` returns: per-building outputs of the step (W, USD, kg CO2
-# over the step; K; people).
+# over the step; K; people). The kernels index them by the upper-case names.
 ACCOUNTING_ROWS = (
     "water_sensor_k",
     "tank_change_k",
@@ -221,30 +221,30 @@ ACCOUNTING_ROWS = (
     "reward",
 )
 (
-    WATER_SENSOR,
-    TANK_CHANGE,
-    T_MIX,
-    T_SA,
-    BLOWER,
-    Q_AHU,
-    PUMP,
-    GAS,
-    ELECTRICITY,
-    SUPPLY_WATER,
+    WATER_SENSOR_K,
+    TANK_CHANGE_K,
+    T_MIX_REWARD,
+    T_SUPPLY_AIR_REWARD,
+    BLOWER_POWER_W,
+    Q_AHU_W,
+    PUMP_POWER_W,
+    BOILER_GAS_W,
+    ELECTRICITY_RATE_W,
+    SUPPLY_WATER_K,
     C2,
     C3,
-    ELECTRICITY_COST,
-    ELECTRICITY_COST_CAPPED,
-    GAS_COST,
-    CO2,
-    CO2_CAPPED,
-    ZONE_MEAN,
-    ZONE_MIN,
-    ZONE_MAX,
-    OCCUPANTS,
+    ELECTRICITY_COST_USD,
+    ELECTRICITY_COST_CAPPED_USD,
+    GAS_COST_USD,
+    CO2_KG,
+    CO2_CAPPED_KG,
+    MEAN_ZONE_TEMP_K,
+    MIN_ZONE_TEMP_K,
+    MAX_ZONE_TEMP_K,
+    OCCUPANTS_REWARD,
     OCCUPANTS_OBS,
     C1,
-    PRODUCTIVITY,
+    PRODUCTIVITY_USD,
     REWARD,
 ) = range(len(ACCOUNTING_ROWS))
 
@@ -304,23 +304,23 @@ def accounting(
         elec_capped = min(electricity, c[MAX_ELECTRICITY_W])
         gas_capped = min(gas, c[MAX_GAS_W])
         co2_g = c[GAS_CO2_KG_PER_J]
-        out[WATER_SENSOR, b] = sensor
-        out[TANK_CHANGE, b] = tank_change
-        out[T_MIX, b] = t_mix
-        out[T_SA, b] = t_sa
-        out[BLOWER, b] = blower
-        out[Q_AHU, b] = q_ahu
-        out[PUMP, b] = pump
-        out[GAS, b] = gas
-        out[ELECTRICITY, b] = electricity
-        out[SUPPLY_WATER, b] = supply
+        out[WATER_SENSOR_K, b] = sensor
+        out[TANK_CHANGE_K, b] = tank_change
+        out[T_MIX_REWARD, b] = t_mix
+        out[T_SUPPLY_AIR_REWARD, b] = t_sa
+        out[BLOWER_POWER_W, b] = blower
+        out[Q_AHU_W, b] = q_ahu
+        out[PUMP_POWER_W, b] = pump
+        out[BOILER_GAS_W, b] = gas
+        out[ELECTRICITY_RATE_W, b] = electricity
+        out[SUPPLY_WATER_K, b] = supply
         out[C2, b] = rw.capped_term(elec_capped, gas_capped, price_e[b], price_g[b], c[MAX_ELECTRICITY_W], c[MAX_GAS_W])
         out[C3, b] = rw.capped_term(elec_capped, gas_capped, co2_e[b], co2_g, c[MAX_ELECTRICITY_W], c[MAX_GAS_W])
-        out[ELECTRICITY_COST, b] = price_e[b] * electricity * dt
-        out[ELECTRICITY_COST_CAPPED, b] = price_e[b] * elec_capped * dt
-        out[GAS_COST, b] = price_g[b] * gas * dt
-        out[CO2, b] = (co2_e[b] * electricity + co2_g * gas) * dt
-        out[CO2_CAPPED, b] = (co2_e[b] * elec_capped + co2_g * gas_capped) * dt
+        out[ELECTRICITY_COST_USD, b] = price_e[b] * electricity * dt
+        out[ELECTRICITY_COST_CAPPED_USD, b] = price_e[b] * elec_capped * dt
+        out[GAS_COST_USD, b] = price_g[b] * gas * dt
+        out[CO2_KG, b] = (co2_e[b] * electricity + co2_g * gas) * dt
+        out[CO2_CAPPED_KG, b] = (co2_e[b] * elec_capped + co2_g * gas_capped) * dt
         low, high, people, people_obs = np.inf, -np.inf, 0, 0
         for z in range(nz):
             t = zone_temp[b, z]
@@ -335,10 +335,10 @@ def accounting(
                     exponents[b, m] = rw.comfort_exponent(t, heating_sp[b], cooling_sp[b], delta, stiffness)
                     m += 1
         violations[b] = m
-        out[ZONE_MEAN, b] = pairwise_sum(terms, 0, nz) / nz
-        out[ZONE_MIN, b] = low
-        out[ZONE_MAX, b] = high
-        out[OCCUPANTS, b] = people
+        out[MEAN_ZONE_TEMP_K, b] = pairwise_sum(terms, 0, nz) / nz
+        out[MIN_ZONE_TEMP_K, b] = low
+        out[MAX_ZONE_TEMP_K, b] = high
+        out[OCCUPANTS_REWARD, b] = people
         out[OCCUPANTS_OBS, b] = people_obs
     return out, occupied, violations, exponents
 
@@ -365,7 +365,7 @@ def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exp_values, c
             terms[z] = p * occ * hours
             people_terms[z] = occ
         people = pairwise_sum(people_terms, 0, nz)
-        c1, out[PRODUCTIVITY, b] = rw.productivity_regret(
+        c1, out[PRODUCTIVITY_USD, b] = rw.productivity_regret(
             pairwise_sum(terms, 0, nz), people, hours, p_max, c[MIN_PRODUCTIVITY_PER_HOUR]
         )
         out[C1, b] = c1
