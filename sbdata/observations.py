@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import prange
 
-from sbdata.sim.jit import batch_kernel, kernel
+from sbdata.sim.jit import batch_kernel, inline_kernel
 
 # (mean, std) of sbsim's normalizer map for the fields SB1 observes (spec Appendix B).
 COOLING_REQUEST = (100.0, 5.0)
@@ -105,19 +105,23 @@ def _time_features(t_utc: np.ndarray, hod_harmonics: int, dow_harmonics: int) ->
     return np.stack(cols, axis=1)
 
 
-@kernel
+@inline_kernel
 def _bin(value: float, bins: np.ndarray, unit_width: bool) -> int:
     """sbsim's HistogramReducer bin of a value: the last edge <= value, values outside clipped in.
 
     unit_width: the edges are consecutive integers, so the bin is floor(value - first edge), exactly.
+    Otherwise the edges <= value are counted, without branches: VAV readings jump between bins.
     """
+    n = bins.shape[0]
     if unit_width:
-        i = int(np.floor(value - bins[0])) + 1 if value - bins[0] < bins.shape[0] else bins.shape[0]
+        i = int(np.floor(value - bins[0])) + 1 if value - bins[0] < n else n
     else:
         i = 0
-        while i < bins.shape[0] and bins[i] <= value:
-            i += 1
-    return min(max(i - 1, 0), bins.shape[0] - 1)
+        for k in range(n):  # the edges ascend, so this counts the edges <= value
+            i += np.int64(bins[k] <= value)
+    i -= 1
+    i = 0 if i < 0 else i
+    return n - 1 if i > n - 1 else i
 
 
 _AHU_MEAN = np.array(
@@ -181,7 +185,7 @@ def _fill(out, ahu_flow, outside_k, air_sp, water_sp, water_sensor, heating_requ
     c = occupancy_normalization
     for b in prange(damper.shape[0]):
         raw = np.empty(12)
-        counts = np.empty(max(damper_bins.shape[0], zone_bins.shape[0]))
+        counts = np.empty(max(damper_bins.shape[0], zone_bins.shape[0]), np.int64)
         flow = ahu_flow[b]
         fan = flow / ahu_max_flow
         raw[0] = damper.shape[1]
@@ -210,12 +214,13 @@ def _fill(out, ahu_flow, outside_k, air_sp, water_sp, water_sensor, heating_requ
         out[b, -1] = (np.floor(occupants[b]) - c) / (c + 1.0)
 
 
-@kernel
+@inline_kernel
 def _histogram(out, values, bins, unit_width, counts):
-    """sbsim's HistogramReducer: the fraction of `values` in each bin of `bins`, into `out` (counts: scratch)."""
-    counts[: bins.shape[0]] = 0.0
+    """sbsim's HistogramReducer: the fraction of `values` in each bin of `bins`, into `out` (counts: int scratch)."""
+    for i in range(bins.shape[0]):
+        counts[i] = 0
     for v in values:
-        counts[_bin(v, bins, unit_width)] += 1.0
+        counts[_bin(v, bins, unit_width)] += 1
     for i in range(bins.shape[0]):
         out[i] = counts[i] / values.shape[0]
 

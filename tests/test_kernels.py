@@ -53,10 +53,11 @@ def reference_occupancy(times, cfg: OccupancyConfig, n_zones, seed, dt=300.0):
 
 
 @pytest.mark.parametrize("seed", [0, 17321, 2**32 - 1])
-def test_occupancy_draws_are_randomstates(seed):
-    """Two buildings (a Thursday and the Sunday after), two occupants per zone: draw for draw."""
-    cfg = OccupancyConfig(occupants_per_zone=2)
-    n = 288
+@pytest.mark.parametrize("departure_hour", [13, 10])  # 10: the windows overlap, everyone draws at 10-12 h
+def test_occupancy_draws_are_randomstates(seed, departure_hour):
+    """Two buildings over three days (Thursday to Saturday, Sunday to Tuesday), two occupants per zone."""
+    cfg = OccupancyConfig(occupants_per_zone=2, earliest_departure_hour=departure_hour)
+    n = 3 * 288
     t = SB1_START_UTC + 300.0 * np.arange(n + 1)
     starts = np.stack([t, t + 3 * 86400.0])
     obs, reward = occupancy_trace(starts, 300.0, cfg, 6, [seed, seed], double_query=False)
@@ -65,7 +66,9 @@ def test_occupancy_draws_are_randomstates(seed):
         np.testing.assert_array_equal(reward[b], expected)
         np.testing.assert_array_equal(obs[b, 1:], expected)
         assert obs[b, 0].sum() == 0
-    assert reward[0].max() == 2 and reward[1].max() == 0  # people on Thursday, nobody on Sunday
+    day = slice(0, 288)
+    assert reward[0, day].max() == 2 and reward[1, day].max() == 0  # people on Thursday, nobody on Sunday
+    assert reward[1, 288:].max() == 2  # and on Monday
 
 
 def test_bad_occupancy_seed_is_named():

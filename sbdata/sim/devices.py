@@ -12,13 +12,13 @@ from functools import lru_cache
 import numpy as np
 
 from sbdata.sim.config import AIR_HEAT_CAPACITY, GRAVITY, WATER_DENSITY, WATER_HEAT_CAPACITY, HvacConfig
-from sbdata.sim.jit import kernel
+from sbdata.sim.jit import inline_kernel
 
 OFF, HEAT, COOL, PASSIVE_COOL = 0, 1, 2, 3
 MODE_NAMES = ("OFF", "HEAT", "COOL", "PASSIVE_COOL")
 
 
-@kernel
+@inline_kernel
 def thermostat_mode(
     mode: int, zone_temp: float, heating_sp: float, cooling_sp: float, comfort_now: bool, comfort_before: bool
 ) -> int:
@@ -29,32 +29,29 @@ def thermostat_mode(
     """
     mid = 0.5 * (cooling_sp - heating_sp) + heating_sp
     # Default control with hysteresis to the midpoint: below the window heat, above it cool; a heating
-    # zone keeps heating up to the midpoint and a cooling one cooling down to it.
-    heat = zone_temp < heating_sp or (zone_temp < mid and mode == HEAT)
-    cool = not heat and (zone_temp > cooling_sp or (zone_temp > mid and mode == COOL))
+    # zone keeps heating up to the midpoint and a cooling one cooling down to it. (Bitwise logic and
+    # selects, no branches: a loop over zones of this vectorises.)
+    heat = (zone_temp < heating_sp) | ((zone_temp < mid) & (mode == HEAT))
+    cool = (not heat) & ((zone_temp > cooling_sp) | ((zone_temp > mid) & (mode == COOL)))
     default = HEAT if heat else (COOL if cool else OFF)
-    if comfort_now:
-        return default
-    if comfort_before:  # the comfort window has just closed
-        return PASSIVE_COOL
-    if mode == PASSIVE_COOL and zone_temp > heating_sp:
-        return PASSIVE_COOL
-    return default
+    # Out of comfort mode: passive cooling from the moment the window closes, kept while above heating_sp.
+    passive = comfort_before | ((mode == PASSIVE_COOL) & (zone_temp > heating_sp))
+    return default if comfort_now else (PASSIVE_COOL if passive else default)
 
 
-@kernel
+@inline_kernel
 def vav_damper(mode: int) -> float:
     """Damper fraction of a VAV in `mode` (spec §3.1): open when heating or cooling, 10% otherwise."""
-    return 1.0 if mode == HEAT or mode == COOL else 0.1
+    return 1.0 if (mode == HEAT) | (mode == COOL) else 0.1
 
 
-@kernel
+@inline_kernel
 def vav_valve(mode: int) -> float:
     """Reheat-valve fraction of a VAV in `mode`: open only when heating."""
     return 1.0 if mode == HEAT else 0.0
 
 
-@kernel
+@inline_kernel
 def vav_discharge(
     damper: float,
     valve: float,
@@ -77,13 +74,13 @@ def vav_discharge(
     return t_d
 
 
-@kernel
+@inline_kernel
 def vav_heat(damper: float, discharge_k: float, zone_temp: float, max_air_flow: float) -> float:
     """Heat the VAV delivers to its zone (W, + heats): m_air c_air (T_d - T_zone)."""
     return damper * max_air_flow * AIR_HEAT_CAPACITY * (discharge_k - zone_temp)
 
 
-@kernel
+@inline_kernel
 def ahu_mixed_air(recirculation_k: float, outside_k: float, recirculation: float) -> float:
     """Mixed-air temperature (K) of the air handler (spec §3.2).
 
@@ -92,7 +89,7 @@ def ahu_mixed_air(recirculation_k: float, outside_k: float, recirculation: float
     return np.float64(np.float32(recirculation) * np.float32(recirculation_k)) + (1.0 - recirculation) * outside_k
 
 
-@kernel
+@inline_kernel
 def ahu_supply_air(mixed_k: float, heating_sp: float, cooling_sp: float) -> float:
     """Supply-air temperature (K): the mixed air held inside [heating_sp, cooling_sp]."""
     if mixed_k > cooling_sp:
@@ -102,7 +99,7 @@ def ahu_supply_air(mixed_k: float, heating_sp: float, cooling_sp: float) -> floa
     return mixed_k
 
 
-@kernel
+@inline_kernel
 def blower_power(flow: float, fan_pressure_pa: float, fan_efficiency: float, recirculation: float) -> float:
     """Intake plus exhaust fan power (W): Q dp / eta for Q = flow and (1 - r) flow (kg/s used as m3/s)."""
     intake = flow * fan_pressure_pa / fan_efficiency
@@ -110,19 +107,19 @@ def blower_power(flow: float, fan_pressure_pa: float, fan_efficiency: float, rec
     return intake + exhaust
 
 
-@kernel
+@inline_kernel
 def ahu_thermal_power(flow: float, supply_k: float, mixed_k: float) -> float:
     """Signed conditioning rate of the air handler (W, + heating): flow c_air (T_sa - T_mix)."""
     return flow * AIR_HEAT_CAPACITY * (supply_k - mixed_k)
 
 
-@kernel
+@inline_kernel
 def pump_power(water_flow: float, head_m: float, efficiency: float) -> float:
     """Hot-water pump power (W) for a total water flow (kg/s treated as m3/s, as sbsim does)."""
     return water_flow * WATER_DENSITY * GRAVITY * head_m / efficiency
 
 
-@kernel
+@inline_kernel
 def boiler_return_water_side(water_k: float, supply_air_k: float, reheat_w: float, water_flow: float) -> float:
     """Physically consistent return water (K): supply water less the heat `reheat_w` the coils gave the air.
 
@@ -133,13 +130,13 @@ def boiler_return_water_side(water_k: float, supply_air_k: float, reheat_w: floa
     return max(water_k - reheat_w / (WATER_HEAT_CAPACITY * max(water_flow, 1e-12)), supply_air_k)
 
 
-@kernel
+@inline_kernel
 def boiler_supply_water(water_k: float, return_k: float) -> float:
     """Supply water the boiler sends (K): the warmer of the setpoint and the return water."""
     return water_k if water_k > return_k else return_k
 
 
-@kernel
+@inline_kernel
 def boiler_gas(
     supply_k: float,
     return_k: float,
@@ -157,7 +154,7 @@ def boiler_gas(
     return max(flow_heat + tank_loss + tank_heat, 0.0)
 
 
-@kernel
+@inline_kernel
 def ramp_water_sensor(
     current_k: float, setpoint_k: float, elapsed_s: float, heating_rate_k_per_min: float, cooling_rate_k_per_min: float
 ) -> float:

@@ -20,6 +20,8 @@ from sbdata.sim.clock import local_fields_of
 from sbdata.sim.config import OccupancyConfig
 from sbdata.sim.jit import batch_kernel
 
+NO_LIST, ARRIVALS, DEPARTURES = 0, 1, 2  # which occupants `_queries` keeps a list of
+
 
 def event_probability(start_hour: int, end_hour: int, step_s: float) -> float:
     """sbsim's per-query event probability: 1 / (half the number of steps in the window)."""
@@ -104,6 +106,10 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
         work = np.zeros(n_occupants, np.bool_)
         zone_count = np.zeros(n_zones, np.uint8)
         at_work = 0
+        # In a query that only admits arrivals (or only departures) just the away (or working) occupants
+        # draw, in order: they are kept in `drawers`, rebuilt when the kind of query changes.
+        drawers = np.empty(n_occupants, np.int64)
+        n_drawers, drawers_for = 0, NO_LIST
         for j in range(nq):
             arr, lea = arriving[cal, j], leaving[cal, j]
             if not work_day[cal, j]:
@@ -111,17 +117,39 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
                     work[:] = False
                     zone_count[:] = 0
                     at_work = 0
-            elif (arr and at_work < n_occupants) or (lea and at_work > 0):  # someone may draw
+                drawers_for = NO_LIST
+            elif arr and lea:  # both can happen: every occupant draws, in order
+                drawers_for = NO_LIST
                 for o in range(n_occupants):
                     if work[o]:
-                        if lea and np.random.random() < p_depart:  # noqa: NPY002
+                        if np.random.random() < p_depart:  # noqa: NPY002
                             work[o] = False
                             zone_count[o // per_zone] -= 1
                             at_work -= 1
-                    elif arr and np.random.random() < p_arrive:  # noqa: NPY002
+                    elif np.random.random() < p_arrive:  # noqa: NPY002
                         work[o] = True
                         zone_count[o // per_zone] += 1
                         at_work += 1
+            elif arr or lea:
+                kind = ARRIVALS if arr else DEPARTURES
+                if drawers_for != kind:
+                    n_drawers, drawers_for = 0, kind
+                    for o in range(n_occupants):
+                        if work[o] == lea:
+                            drawers[n_drawers] = o
+                            n_drawers += 1
+                p, step = (p_arrive, 1) if arr else (p_depart, -1)
+                kept = 0
+                for k in range(n_drawers):
+                    o = drawers[k]
+                    if np.random.random() < p:  # noqa: NPY002
+                        work[o] = arr
+                        zone_count[o // per_zone] += step
+                        at_work += step
+                    else:
+                        drawers[kept] = o
+                        kept += 1
+                n_drawers = kept
             if to_obs[j] >= 0:
                 obs[b, to_obs[j]] = zone_count
             if to_reward[j] >= 0:

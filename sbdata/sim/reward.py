@@ -7,10 +7,10 @@ takes it from numpy, whose exp (SIMD on some CPUs) is what the reward has always
 
 from __future__ import annotations
 
-from sbdata.sim.jit import kernel
+from sbdata.sim.jit import inline_kernel
 
 
-@kernel
+@inline_kernel
 def comfort_exponent(
     zone_temp: float, heating_sp: float, cooling_sp: float, midpoint_delta_k: float, stiffness: float
 ) -> float:
@@ -20,7 +20,7 @@ def comfort_exponent(
     return -stiffness * (zone_temp - (cooling_sp + midpoint_delta_k))
 
 
-@kernel
+@inline_kernel
 def zone_productivity(zone_temp: float, heating_sp: float, cooling_sp: float, exp_value: float, p_max: float) -> float:
     """Productivity per person-hour ($/h): p_max inside the window, a logistic decay outside it.
 
@@ -33,7 +33,7 @@ def zone_productivity(zone_temp: float, heating_sp: float, cooling_sp: float, ex
     return p_max
 
 
-@kernel
+@inline_kernel
 def productivity_regret(actual: float, people: float, hours: float, p_max: float, p_min: float) -> tuple[float, float]:
     """(C1 in [-1, 0], productivity in $ floored at p_min per person-hour) of a building's `actual` $."""
     best = p_max * people * hours
@@ -44,7 +44,7 @@ def productivity_regret(actual: float, people: float, hours: float, p_max: float
     return 0.0, actual
 
 
-@kernel
+@inline_kernel
 def capped_term(
     electricity_w: float,
     gas_w: float,
@@ -59,7 +59,7 @@ def capped_term(
     )
 
 
-@kernel
+@inline_kernel
 def regret_reward(c1: float, c2: float, c3: float, w_productivity: float, w_energy: float, w_carbon: float) -> float:
     """r = (w_p C1 - w_e C2 - w_c C3) / (w_p + w_e + w_c), in [-1, 0]."""
     return (w_productivity * c1 - w_energy * c2 - w_carbon * c3) / (w_productivity + w_energy + w_carbon)

@@ -18,7 +18,7 @@ from numba import prange
 from sbdata.sim import devices, tariffs
 from sbdata.sim import reward as rw
 from sbdata.sim.config import WATER_HEAT_CAPACITY, HvacConfig, RewardConfig
-from sbdata.sim.jit import batch_kernel, pairwise_sum
+from sbdata.sim.jit import batch_kernel, inline_kernel, pairwise_sum
 from sbdata.sim.physics import Physics
 
 
@@ -128,6 +128,16 @@ def step_constants(dt_s: float, hv: HvacConfig, ph: Physics, rc: RewardConfig) -
     )
 
 
+@inline_kernel
+def _of_mode(mode: int, off: float, heat: float, cool: float, passive_cool: float) -> float:
+    """The value for a thermostat mode, as a select (an indexed load would stop the zone loop vectorising)."""
+    if mode == devices.OFF:
+        return off
+    if mode == devices.HEAT:
+        return heat
+    return cool if mode == devices.COOL else passive_cool
+
+
 @batch_kernel
 def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_before, t_rec, t_inf, water_k, air_k, c):
     """Thermostats, VAVs and air handler at t_k from the pre-solve zone means (B, Z) (K).
@@ -148,10 +158,10 @@ def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_bef
     return_k = np.empty(nb)
     requests = np.empty(nb)
     for b in prange(nb):
-        by_mode = np.empty(4)
         terms = np.empty(nz)
         t_mix[b] = devices.ahu_mixed_air(t_rec[b], t_inf[b], c[RECIRCULATION])
         t_sa[b] = devices.ahu_supply_air(t_mix[b], air_k[b], c[AHU_COOLING_SP_K])
+        by_mode = np.empty(4)
         for m in range(4):  # every VAV is in one of four modes: its discharge is one of four numbers
             by_mode[m] = devices.vav_discharge(
                 devices.vav_damper(m),
@@ -162,15 +172,22 @@ def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_bef
                 c[MAX_WATER_FLOW],
                 c[VAV_DISCHARGE_ABOVE_WATER] != 0.0,
             )
+        d_off, d_heat, d_cool, d_passive = by_mode[0], by_mode[1], by_mode[2], by_mode[3]
+        # Loop-invariant scalars and no indexed loads in the zone loop, so LLVM vectorises it.
+        heat_sp, cool_sp, now, before = heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b]
+        max_air = c[MAX_AIR_FLOW]
+        mode_b, temp_b, new_mode_b = mode[b], zone_temp[b], new_mode[b]
+        damper_b, valve_b, discharge_b, heat_b = damper[b], valve[b], discharge[b], heat[b]
         for z in range(nz):
-            m = devices.thermostat_mode(
-                mode[b, z], zone_temp[b, z], heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b]
-            )
-            new_mode[b, z] = m
-            damper[b, z] = devices.vav_damper(m)
-            valve[b, z] = devices.vav_valve(m)
-            discharge[b, z] = by_mode[m]
-            heat[b, z] = devices.vav_heat(damper[b, z], by_mode[m], zone_temp[b, z], c[MAX_AIR_FLOW])
+            t = temp_b[z]
+            m = devices.thermostat_mode(mode_b[z], t, heat_sp, cool_sp, now, before)
+            d = devices.vav_damper(m)
+            t_d = _of_mode(m, d_off, d_heat, d_cool, d_passive)
+            new_mode_b[z] = m
+            damper_b[z] = d
+            valve_b[z] = devices.vav_valve(m)
+            discharge_b[z] = t_d
+            heat_b[z] = devices.vav_heat(d, t_d, t, max_air)
         for z in range(nz):
             terms[z] = damper[b, z] * c[MAX_AIR_FLOW]
         flow[b] = min(pairwise_sum(terms, 0, nz), c[AHU_MAX_AIR_FLOW])
@@ -274,19 +291,16 @@ def accounting(
     occupancy / occupancy_obs: occupants per zone (B, Z) for the reward and the observation;
     water_sensor: the boiler's supply-water sensor before the step (B,). Returns the (rows, B)
     array of `ACCOUNTING_ROWS`, (occupied zones, occupied zones outside the window) as (B,) int
-    arrays, and the productivity-decay exponents of those zones outside the window (B, Z): building
-    b's in its first `violations[b]` columns, zeros elsewhere. The C1, productivity and reward rows
-    are left for `reward_into`, which needs their exponentials.
+    arrays, and the productivity-decay exponents (B, Z) of the zones outside the window (0 elsewhere).
+    The C1, productivity and reward rows are left for `reward_into`, which needs their exponentials.
     """
     nb, nz = zone_temp.shape
     out = np.empty((len(ACCOUNTING_ROWS), nb))
-    occupied = np.zeros(nb, np.int64)
-    violations = np.zeros(nb, np.int64)
-    exponents = np.zeros((nb, nz))
+    occupied = np.empty(nb, np.int64)
+    violations = np.empty(nb, np.int64)
+    exponents = np.empty((nb, nz))
     dt = c[DT_S]
     for b in prange(nb):
-        terms = np.empty(nz)
-        m = 0
         sensor = devices.ramp_water_sensor(
             water_sensor[b], water_k[b], dt, c[HEATING_RATE_K_PER_MIN], c[COOLING_RATE_K_PER_MIN]
         )
@@ -321,21 +335,26 @@ def accounting(
         out[GAS_COST_USD, b] = price_g[b] * gas * dt
         out[CO2_KG, b] = (co2_e[b] * electricity + co2_g * gas) * dt
         out[CO2_CAPPED_KG, b] = (co2_e[b] * elec_capped + co2_g * gas_capped) * dt
-        low, high, people, people_obs = np.inf, -np.inf, 0, 0
+        # The zone loop: loop-invariant scalars, selects and no branches, so LLVM vectorises it.
+        heat_sp, cool_sp = heating_sp[b], cooling_sp[b]
+        delta, stiffness = c[PRODUCTIVITY_MIDPOINT_DELTA_K], c[PRODUCTIVITY_DECAY_STIFFNESS]
+        temp_b, occupants_b, occupants_obs_b, exponents_b = zone_temp[b], occupancy[b], occupancy_obs[b], exponents[b]
+        n_occupied, n_outside, people, people_obs = 0, 0, 0, 0
         for z in range(nz):
-            t = zone_temp[b, z]
-            terms[z] = t
-            low, high = min(low, t), max(high, t)
-            people += occupancy[b, z]
-            people_obs += occupancy_obs[b, z]
-            if occupancy[b, z] > 0:
-                occupied[b] += 1
-                if t < heating_sp[b] or t > cooling_sp[b]:
-                    delta, stiffness = c[PRODUCTIVITY_MIDPOINT_DELTA_K], c[PRODUCTIVITY_DECAY_STIFFNESS]
-                    exponents[b, m] = rw.comfort_exponent(t, heating_sp[b], cooling_sp[b], delta, stiffness)
-                    m += 1
-        violations[b] = m
-        out[MEAN_ZONE_TEMP_K, b] = pairwise_sum(terms, 0, nz) / nz
+            t = temp_b[z]
+            occupied_z = occupants_b[z] > 0
+            outside_z = occupied_z & ((t < heat_sp) | (t > cool_sp))
+            exponents_b[z] = rw.comfort_exponent(t, heat_sp, cool_sp, delta, stiffness) if outside_z else 0.0
+            n_occupied += occupied_z
+            n_outside += outside_z
+            people += occupants_b[z]
+            people_obs += occupants_obs_b[z]
+        low, high = np.inf, -np.inf
+        for z in range(nz):
+            low, high = min(low, temp_b[z]), max(high, temp_b[z])
+        occupied[b] = n_occupied
+        violations[b] = n_outside
+        out[MEAN_ZONE_TEMP_K, b] = pairwise_sum(temp_b, 0, nz) / nz
         out[MIN_ZONE_TEMP_K, b] = low
         out[MAX_ZONE_TEMP_K, b] = high
         out[OCCUPANTS_REWARD, b] = people
@@ -347,24 +366,20 @@ def accounting(
 def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exp_values, c):
     """Write C1, productivity ($) and the reward into `accounting`'s rows from the zone means and occupants (B, Z).
 
-    exp_values: exp of `accounting`'s exponents (B, Z), in its layout.
+    exp_values: exp of `accounting`'s exponents (B, Z); it is used as scratch and overwritten.
     """
     nb, nz = zone_temp.shape
     hours = c[DT_S] / 3600.0
     p_max = c[MAX_PRODUCTIVITY_PER_HOUR]
     for b in prange(nb):
-        terms = np.empty(nz)
-        people_terms = np.empty(nz)
-        m = 0
-        for z in range(nz):
-            t, occ = zone_temp[b, z], np.float64(occupancy[b, z])
-            p = p_max
-            if occ > 0 and (t < heating_sp[b] or t > cooling_sp[b]):
-                p = rw.zone_productivity(t, heating_sp[b], cooling_sp[b], exp_values[b, m], p_max)
-                m += 1
+        heat_sp, cool_sp = heating_sp[b], cooling_sp[b]
+        temp_b, occupants_b, terms = zone_temp[b], occupancy[b], exp_values[b]
+        for z in range(nz):  # vectorised: selects, no branches
+            t, occ = temp_b[z], np.float64(occupants_b[z])
+            outside_z = (occ > 0) & ((t < heat_sp) | (t > cool_sp))
+            p = rw.zone_productivity(t, heat_sp, cool_sp, terms[z], p_max) if outside_z else p_max
             terms[z] = p * occ * hours
-            people_terms[z] = occ
-        people = pairwise_sum(people_terms, 0, nz)
+        people = out[OCCUPANTS_REWARD, b]  # a whole number: the same as any sum of the counts
         c1, out[PRODUCTIVITY_USD, b] = rw.productivity_regret(
             pairwise_sum(terms, 0, nz), people, hours, p_max, c[MIN_PRODUCTIVITY_PER_HOUR]
         )

@@ -144,33 +144,58 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
 
 
 @inline_kernel
-def _csr_row_into(row, indptr, indices, data, x, i):
-    """row (B,) += row i of a CSR matrix times x (cols, B), its terms summed in stored order."""
+def _csr_row_into(row, indptr, indices, data, x, i, fresh):
+    """row (B,) (+)= row i of a CSR matrix times x (cols, B), its terms summed in stored order.
+
+    fresh: row starts at 0 (its old values are not read). The terms go in passes of 8, 4 and 1 over the
+    batch, each a chain of adds in stored order: the same sum as one term a pass, with fewer loads and
+    stores of `row`.
+    """
+    jj, end, nb = indptr[i], indptr[i + 1], row.shape[0]
     if x.shape[1] == 1:  # one building: a scalar loop, the same sum
-        s = 0.0
-        for jj in range(indptr[i], indptr[i + 1]):
-            s += data[jj] * x[indices[jj], 0]
-        row[0] += s
+        s = 0.0 if fresh else row[0]
+        for j in range(jj, end):
+            s += data[j] * x[indices[j], 0]
+        row[0] = s
         return
-    for jj in range(indptr[i], indptr[i + 1]):
+    if fresh:
+        for b in range(nb):
+            row[b] = 0.0
+    while jj + 8 <= end:
+        a0, a1, a2, a3 = data[jj], data[jj + 1], data[jj + 2], data[jj + 3]
+        a4, a5, a6, a7 = data[jj + 4], data[jj + 5], data[jj + 6], data[jj + 7]
+        x0, x1, x2, x3 = x[indices[jj]], x[indices[jj + 1]], x[indices[jj + 2]], x[indices[jj + 3]]
+        x4, x5, x6, x7 = x[indices[jj + 4]], x[indices[jj + 5]], x[indices[jj + 6]], x[indices[jj + 7]]
+        for b in range(nb):
+            v = row[b] + a0 * x0[b] + a1 * x1[b] + a2 * x2[b] + a3 * x3[b]
+            row[b] = v + a4 * x4[b] + a5 * x5[b] + a6 * x6[b] + a7 * x7[b]
+        jj += 8
+    while jj + 4 <= end:
+        a0, a1, a2, a3 = data[jj], data[jj + 1], data[jj + 2], data[jj + 3]
+        x0, x1, x2, x3 = x[indices[jj]], x[indices[jj + 1]], x[indices[jj + 2]], x[indices[jj + 3]]
+        for b in range(nb):
+            row[b] = row[b] + a0 * x0[b] + a1 * x1[b] + a2 * x2[b] + a3 * x3[b]
+        jj += 4
+    while jj < end:
         a, xj = data[jj], x[indices[jj]]
-        for b in range(row.shape[0]):  # contiguous over the batch: vectorised
+        for b in range(nb):
             row[b] += a * xj[b]
+        jj += 1
 
 
 @batch_kernel
 def csr_times(indptr, indices, data, x):
     """(rows, B) product of a CSR matrix with x (cols, B); each output sums its row's terms in stored order."""
-    out = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    out = np.empty((indptr.shape[0] - 1, x.shape[1]))
     for i in prange(out.shape[0]):
-        _csr_row_into(out[i], indptr, indices, data, x, i)
+        _csr_row_into(out[i], indptr, indices, data, x, i, True)
     return out
 
 
 @batch_kernel
 def advance_nodes(indptr, indices, data, x, gain, node_zone, e, c, zone_q, outside_k, with_constant):
     """x' = A x + gain q[zone] + e T_inf (+ c) of nodes x (n, B) with zone heat q (Z, B); (n, B) K."""
-    new = np.zeros((indptr.shape[0] - 1, x.shape[1]))
+    new = np.empty((indptr.shape[0] - 1, x.shape[1]))
     if x.shape[1] == 1:  # one building: scalar loops, the same sums (no row views: each costs a refcount)
         for i in range(new.shape[0]):
             v = 0.0
@@ -185,16 +210,19 @@ def advance_nodes(indptr, indices, data, x, gain, node_zone, e, c, zone_q, outsi
         return new
     for i in prange(new.shape[0]):
         row = new[i]
-        _csr_row_into(row, indptr, indices, data, x, i)
-        if gain[i] != 0.0:
-            qz = zone_q[node_zone[i]]
+        _csr_row_into(row, indptr, indices, data, x, i, True)
+        g, ei = gain[i], e[i]
+        qz = zone_q[node_zone[i]]
+        if g != 0.0:
             for b in range(row.shape[0]):
-                row[b] += gain[i] * qz[b]
-        for b in range(row.shape[0]):
-            row[b] += e[i] * outside_k[b]
+                row[b] = row[b] + g * qz[b] + ei * outside_k[b]
+        else:
+            for b in range(row.shape[0]):
+                row[b] += ei * outside_k[b]
         if with_constant:
+            ci = c[i]
             for b in range(row.shape[0]):
-                row[b] += c[i]
+                row[b] += ci
     return new
 
 
