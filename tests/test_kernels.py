@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -28,6 +30,39 @@ def test_kernel_indices_follow_their_names():
     for names in (step_kernels.StepConstants._fields, step_kernels.ACCOUNTING_ROWS):
         for i, name in enumerate(names):
             assert getattr(step_kernels, name.upper()) == i, name
+
+
+def test_every_kernel_module_is_in_the_cache_digest():
+    from sbdata.sim import jit
+
+    covered = {p for pattern in jit.KERNEL_SOURCES for p in jit.PACKAGE.glob(pattern)}
+    with_kernels = {p for p in jit.PACKAGE.rglob("*.py") if "sbdata.sim.jit import" in p.read_text()}
+    assert with_kernels and with_kernels <= covered, sorted(str(p) for p in with_kernels - covered)
+
+
+def test_kernel_cache_follows_the_kernel_sources(tmp_path, monkeypatch):
+    """A changed device file must give a new cache folder: numba's own check sees only the caller's file."""
+    from sbdata.sim import jit, step_kernels
+
+    assert Path(step_kernels.hvac_setup.serial._cache._cache_path).is_relative_to(jit.kernel_cache_dir())
+    for pattern in jit.KERNEL_SOURCES:
+        for path in jit.PACKAGE.glob(pattern):
+            copy = tmp_path / path.relative_to(jit.PACKAGE)
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            copy.write_bytes(path.read_bytes())
+    monkeypatch.setattr(jit, "PACKAGE", tmp_path)
+    monkeypatch.setattr(jit.numba.config, "CACHE_DIR", "")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    jit.kernel_cache_dir.cache_clear()
+    try:
+        first = jit.kernel_cache_dir()
+        assert first.parent == tmp_path / "cache" / "sbdata" / "numba"
+        devices = tmp_path / "sim" / "devices.py"
+        devices.write_text(devices.read_text().replace("0.1", "0.2"))
+        jit.kernel_cache_dir.cache_clear()
+        assert jit.kernel_cache_dir() != first
+    finally:
+        jit.kernel_cache_dir.cache_clear()
 
 
 def reference_occupancy(times, cfg: OccupancyConfig, n_zones, seed, dt=300.0):

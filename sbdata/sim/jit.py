@@ -1,6 +1,9 @@
 """numba compilation for the simulator: `kernel`, `batch_kernel`, and numpy's pairwise summation.
 
-Every kernel is compiled once per machine and cached next to its module (numba's `cache=True`).
+Every kernel is compiled once per machine and cached on disk (numba's `cache=True`) in
+`kernel_cache_dir()`, a folder named after a digest of the kernel sources: numba checks only the
+file of the function it compiled, not the files of the functions it inlined into it, so without
+the digest a changed device formula could keep running from an old cache.
 `error_model="numpy"` keeps numpy's semantics for division by zero (inf/nan, no exception).
 No kernel uses fastmath, so LLVM may vectorise but never reorders a floating-point operation:
 each number is the same bits as numpy's array expression of the same formula.
@@ -8,17 +11,62 @@ each number is the same bits as numpy's array expression of the same formula.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import os
 import types
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
 
 import numba
 import numpy as np
 from numba import njit
 
 PARALLEL_MIN_BATCH = 32  # buildings from which a batch kernel runs on numba's threads (NUMBA_NUM_THREADS of them)
+PACKAGE = Path(__file__).resolve().parents[1]
+KERNEL_SOURCES = ("sim/*.py", "observations.py")  # the modules with kernels and all they compile in, under PACKAGE
 
-kernel = njit(cache=True, error_model="numpy")
-inline_kernel = njit(cache=True, error_model="numpy", inline="always")  # for small helpers called in hot loops
+
+@cache
+def kernel_cache_dir() -> Path:
+    """The folder of this source tree's compiled kernels: `~/.cache/sbdata/numba/<digest>` (or under
+    NUMBA_CACHE_DIR when it is set), the digest being SHA-256 over the `KERNEL_SOURCES` files."""
+    digest = hashlib.sha256()
+    for path in sorted(p for pattern in KERNEL_SOURCES for p in PACKAGE.glob(pattern)):
+        digest.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    if numba.config.CACHE_DIR:
+        return Path(numba.config.CACHE_DIR) / f"sbdata-{digest.hexdigest()[:16]}"
+    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return root / "sbdata" / "numba" / digest.hexdigest()[:16]
+
+
+@contextlib.contextmanager
+def _cache_dir() -> Iterator[None]:
+    """numba picks a function's cache folder when it is decorated: point it at `kernel_cache_dir()`."""
+    before = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(kernel_cache_dir())
+    try:
+        yield
+    finally:
+        numba.config.CACHE_DIR = before
+
+
+def _compile(fn: Callable, **options) -> numba.core.registry.CPUDispatcher:
+    with _cache_dir():
+        return njit(cache=True, error_model="numpy", **options)(fn)
+
+
+def kernel(fn: Callable) -> numba.core.registry.CPUDispatcher:
+    """Compile `fn` with numba (cached in `kernel_cache_dir()`)."""
+    return _compile(fn)
+
+
+def inline_kernel(fn: Callable) -> numba.core.registry.CPUDispatcher:
+    """A `kernel` that numba inlines into the kernels calling it, for small helpers in hot loops (LLVM then
+    sees one loop body and can vectorise it)."""
+    return _compile(fn, inline="always")
 
 
 @dataclass(frozen=True)
@@ -36,16 +84,13 @@ class BatchKernel:
         return self.parallel if batch >= PARALLEL_MIN_BATCH else self.serial
 
 
-def batch_kernel(fn) -> BatchKernel:
+def batch_kernel(fn: Callable) -> BatchKernel:
     """Compile `fn` (which loops over buildings with `numba.prange`) as a `BatchKernel`."""
     # The parallel twin needs its own name: numba's cache files are named after the function.
     twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_parallel", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = fn.__qualname__ + "_parallel"
     twin.__doc__ = fn.__doc__
-    return BatchKernel(
-        serial=njit(cache=True, error_model="numpy")(fn),
-        parallel=njit(cache=True, error_model="numpy", parallel=True)(twin),
-    )
+    return BatchKernel(serial=_compile(fn), parallel=_compile(twin, parallel=True))
 
 
 @kernel
