@@ -88,6 +88,7 @@ def main() -> None:
     parser.add_argument("--plan-scale", type=float, default=None, help="a smaller plan (needs its zone fit)")
     parser.add_argument("--grid-steps", type=int, default=12, help="grid-fidelity steps to time (0 to skip)")
     parser.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is printed")
+    parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], help="vector-env sizes B")
     args = parser.parse_args()
     kwargs = {"scenario": args.scenario}
     if args.plan_scale is not None:
@@ -106,7 +107,7 @@ def main() -> None:
     )
     print("| B | threads | env-steps/s | steps only | reset share | x sbsim |")
     print("|---|---|---|---|---|---|")
-    for b in (1, 64, 1024):
+    for b in args.batches:
         for n in [threads, 1] if b >= PARALLEL_MIN_BATCH and threads > 1 else [1]:
             numba.set_num_threads(n)
             v = best(lambda b=b: vector(kwargs, b, args.episodes), args.repeats)

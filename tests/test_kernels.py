@@ -32,6 +32,20 @@ def test_kernel_indices_follow_their_names():
             assert getattr(step_kernels, name.upper()) == i, name
 
 
+@pytest.mark.parametrize("seed", [0, 1, 17321, 2**31, 2**32 - 1])
+def test_mt19937_is_randomstates_stream(seed):
+    """Seeding and doubles as numpy's legacy RandomState, across several refills of the 624 words."""
+    from sbdata.sim import mt19937
+
+    key, doubles = np.empty(mt19937.N, np.uint32), np.empty(mt19937.DOUBLES)
+    mt19937.seed(key, seed)
+    draws = []
+    for _ in range(4):
+        mt19937.refill(key, doubles)
+        draws.append(doubles.copy())
+    np.testing.assert_array_equal(np.concatenate(draws), np.random.RandomState(seed).random_sample(4 * mt19937.DOUBLES))
+
+
 def test_every_kernel_module_is_in_the_cache_digest():
     from sbdata.sim import jit
 

@@ -7,8 +7,8 @@ departure -> one draw, leave if < p_d. All occupants of a building share one
 `numpy.random.RandomState(seed)`, so the same calls give sbsim's exact sequence. Occupancy never
 depends on the HVAC, so `occupancy_trace` draws a whole episode at once.
 
-The draws run in a numba loop on numba's Mersenne Twister, which seeds and draws exactly as
-numpy's legacy `RandomState` does (tests check it draw for draw).
+The draws run in a numba loop on `sbdata.sim.mt19937`, a Mersenne Twister that seeds and draws
+exactly as numpy's legacy `RandomState` does (tests check it draw for draw).
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from __future__ import annotations
 import numpy as np
 from numba import prange
 
+from sbdata.sim import mt19937
 from sbdata.sim.clock import local_fields_of
 from sbdata.sim.config import OccupancyConfig
-from sbdata.sim.jit import batch_kernel
+from sbdata.sim.jit import batch_kernel, inline_kernel
 
 NO_LIST, ARRIVALS, DEPARTURES = 0, 1, 2  # which occupants `_queries` keeps a list of
 
@@ -101,8 +102,9 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
     n_occupants = n_zones * per_zone
     for b in prange(nb):
         cal = min(np.int64(b), work_day.shape[0] - 1)  # one shared calendar row, or one per building
-        # numba's generator is one per thread and draws RandomState(seed)'s stream once seeded.
-        np.random.seed(seeds[b])  # noqa: NPY002
+        key, doubles = np.empty(mt19937.N, np.uint32), np.empty(mt19937.DOUBLES)
+        mt19937.seed(key, seeds[b])
+        pos = mt19937.DOUBLES  # the next draw is doubles[pos]; at DOUBLES it refills first
         work = np.zeros(n_occupants, np.bool_)
         zone_count = np.zeros(n_zones, np.uint8)
         at_work = 0
@@ -121,15 +123,15 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
             elif arr and lea:  # both can happen: every occupant draws, in order
                 drawers_for = NO_LIST
                 for o in range(n_occupants):
-                    if work[o]:
-                        if np.random.random() < p_depart:  # noqa: NPY002
-                            work[o] = False
-                            zone_count[o // per_zone] -= 1
-                            at_work -= 1
-                    elif np.random.random() < p_arrive:  # noqa: NPY002
-                        work[o] = True
-                        zone_count[o // per_zone] += 1
-                        at_work += 1
+                    if pos == mt19937.DOUBLES:
+                        mt19937.refill(key, doubles)
+                        pos = 0
+                    u = doubles[pos]
+                    pos += 1
+                    step = (-1 if u < p_depart else 0) if work[o] else (1 if u < p_arrive else 0)
+                    work[o] = work[o] != (step != 0)
+                    zone_count[o // per_zone] += step
+                    at_work += step
             elif arr or lea:
                 kind = ARRIVALS if arr else DEPARTURES
                 if drawers_for != kind:
@@ -141,16 +143,27 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
                 p, step = (p_arrive, 1) if arr else (p_depart, -1)
                 kept = 0
                 for k in range(n_drawers):
+                    if pos == mt19937.DOUBLES:
+                        mt19937.refill(key, doubles)
+                        pos = 0
                     o = drawers[k]
-                    if np.random.random() < p:  # noqa: NPY002
+                    if doubles[pos] < p:
                         work[o] = arr
                         zone_count[o // per_zone] += step
                         at_work += step
                     else:
                         drawers[kept] = o
                         kept += 1
+                    pos += 1
                 n_drawers = kept
             if to_obs[j] >= 0:
-                obs[b, to_obs[j]] = zone_count
+                _copy(zone_count, obs[b, to_obs[j]])
             if to_reward[j] >= 0:
-                reward[b, to_reward[j]] = zone_count
+                _copy(zone_count, reward[b, to_reward[j]])
+
+
+@inline_kernel
+def _copy(source, target):
+    """target[:] = source as a plain loop (numba's slice assignment costs twice as much here)."""
+    for i in range(source.shape[0]):
+        target[i] = source[i]
