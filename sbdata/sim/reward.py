@@ -1,6 +1,6 @@
 """sbsim's 3C regret reward (spec §7): productivity regret C1, energy cost C2, carbon C3.
 
-Scalar functions of one zone or one building, compiled with numba for the step kernels
+Scalar functions of one zone or one building, compiled with numba and inlined into the step kernels
 (`sbdata.sim.step_kernels`). The logistic decay's exponential is left to the caller: the step
 takes it from numpy, whose exp (SIMD on some CPUs) is what the reward has always used.
 """
