@@ -50,8 +50,33 @@ def test_every_kernel_module_is_in_the_cache_digest():
     from sbdata.sim import jit
 
     covered = {p for pattern in jit.KERNEL_SOURCES for p in jit.PACKAGE.glob(pattern)}
-    with_kernels = {p for p in jit.PACKAGE.rglob("*.py") if "sbdata.sim.jit import" in p.read_text()}
+    marks = ("sbdata.sim.jit import", "from sbdata.sim import jit", "numba")
+    with_kernels = {p for p in jit.PACKAGE.rglob("*.py") if any(m in p.read_text() for m in marks)}
     assert with_kernels and with_kernels <= covered, sorted(str(p) for p in with_kernels - covered)
+
+
+def test_kernel_cache_falls_back_to_tmp_then_to_no_cache(tmp_path, monkeypatch):
+    """An unwritable cache folder must not let numba fall back to its own (stale-prone) cache next to the sources."""
+    import tempfile
+
+    from sbdata.sim import jit
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setattr(jit.numba.config, "CACHE_DIR", "")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker / "cache"))  # under a regular file: cannot be created
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    jit.kernel_cache_dir.cache_clear()
+    try:
+        assert jit.kernel_cache_dir().is_relative_to(tmp_path / "tmp")
+        monkeypatch.setattr(tempfile, "tempdir", str(blocker / "tmp"))
+        jit.kernel_cache_dir.cache_clear()
+        assert jit.kernel_cache_dir() is None
+        with pytest.warns(RuntimeWarning, match="not cached"):
+            twice = jit.kernel(lambda x: 2.0 * x)
+        assert twice(1.5) == 3.0 and type(twice._cache).__name__ == "NullCache"
+    finally:
+        jit.kernel_cache_dir.cache_clear()
 
 
 def test_kernel_cache_follows_the_kernel_sources(tmp_path, monkeypatch):
@@ -118,6 +143,40 @@ def test_occupancy_draws_are_randomstates(seed, departure_hour):
     day = slice(0, 288)
     assert reward[0, day].max() == 2 and reward[1, day].max() == 0  # people on Thursday, nobody on Sunday
     assert reward[1, 288:].max() == 2  # and on Monday
+
+
+def test_occupant_walk_on_random_calendars():
+    """Any sequence of query kinds (non-work day, arrivals only, departures only, both, neither), per building,
+    serial and threaded: draw for draw a plain per-occupant loop on RandomState."""
+    from sbdata.sim.occupancy import _queries
+
+    rng = np.random.default_rng(7)
+    n_zones, per_zone, q, p_arrive, p_depart = 4, 2, 60, 0.3, 0.4
+    seeds = np.array([0, 17321, 2**32 - 1])
+    for trial in range(30):
+        work_day = rng.random((3, q)) < 0.85
+        arriving = work_day & (rng.random((3, q)) < 0.5)
+        leaving = work_day & (rng.random((3, q)) < 0.5)
+        expected = np.zeros((3, q, n_zones), np.uint8)
+        for b, seed in enumerate(seeds):
+            draws = np.random.RandomState(seed)
+            work = np.zeros(n_zones * per_zone, bool)
+            for j in range(q):
+                for o in range(len(work)):
+                    if not work_day[b, j]:
+                        work[o] = False
+                    elif work[o]:
+                        work[o] = not (leaving[b, j] and draws.random_sample() < p_depart)
+                    elif arriving[b, j]:
+                        work[o] = draws.random_sample() < p_arrive
+                expected[b, j] = work.reshape(n_zones, per_zone).sum(axis=1)
+        for k in (_queries.serial, _queries.parallel):
+            obs = np.zeros((3, q, n_zones), np.uint8)
+            reward = np.zeros((3, q, n_zones), np.uint8)
+            steps = np.arange(q)
+            k(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, steps, steps, obs, reward)
+            np.testing.assert_array_equal(obs, expected, err_msg=f"trial {trial}")
+            np.testing.assert_array_equal(reward, expected, err_msg=f"trial {trial}")
 
 
 def test_bad_occupancy_seed_is_named():

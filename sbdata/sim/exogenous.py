@@ -59,7 +59,7 @@ def exogenous(
     start = np.asarray(start_utc, np.float64).reshape(-1)
     t = start[:, None] + dt * np.arange(n_steps + 1)[None, :]
     # Every calendar quantity is computed once per distinct time: a batch usually shares one clock.
-    if (start == start[0]).all():  # one clock: its N + 1 times, sorted and distinct
+    if (start == start[0]).all():  # one clock: its N + 1 times, sorted and distinct (dt > 0)
         u, inv = t[0], np.broadcast_to(np.arange(t.shape[1]), t.shape)
     else:
         u, inv = np.unique(t, return_inverse=True)

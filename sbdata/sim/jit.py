@@ -3,7 +3,7 @@
 Every kernel is compiled once per machine and cached on disk (numba's `cache=True`) in
 `kernel_cache_dir()`, a folder named after a digest of the kernel sources: numba checks only the
 file of the function it compiled, not the files of the functions it inlined into it, so without
-the digest a changed device formula could keep running from an old cache.
+the digest a changed device formula could keep running from an old cache (numba issue #1833).
 `error_model="numpy"` keeps numpy's semantics for division by zero (inf/nan, no exception).
 No kernel uses fastmath, so LLVM may vectorise but never reorders a floating-point operation:
 each number is the same bits as numpy's array expression of the same formula.
@@ -14,7 +14,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import tempfile
 import types
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from functools import cache
@@ -29,24 +31,40 @@ PACKAGE = Path(__file__).resolve().parents[1]
 KERNEL_SOURCES = ("sim/*.py", "observations.py")  # the modules with kernels and all they compile in, under PACKAGE
 
 
+def _writable(directory: Path) -> bool:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=directory).close()
+    except (OSError, RuntimeError):
+        return False
+    return True
+
+
 @cache
-def kernel_cache_dir() -> Path:
-    """The folder of this source tree's compiled kernels: `~/.cache/sbdata/numba/<digest>` (or under
-    NUMBA_CACHE_DIR when it is set), the digest being SHA-256 over the `KERNEL_SOURCES` files."""
+def kernel_cache_dir() -> Path | None:
+    """The folder of this source tree's compiled kernels, named after a SHA-256 digest of the `KERNEL_SOURCES`
+    files: the first writable of `$NUMBA_CACHE_DIR/sbdata-<digest>` (when NUMBA_CACHE_DIR is set),
+    `~/.cache/sbdata/numba/<digest>` (or under XDG_CACHE_HOME) and `<tmp>/sbdata-numba-<user>/<digest>`;
+    None if none is, and the kernels then compile afresh in every process."""
     digest = hashlib.sha256()
     for path in sorted(p for pattern in KERNEL_SOURCES for p in PACKAGE.glob(pattern)):
         digest.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    name = digest.hexdigest()[:16]
+    candidates = []
     if numba.config.CACHE_DIR:
-        return Path(numba.config.CACHE_DIR) / f"sbdata-{digest.hexdigest()[:16]}"
-    root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return root / "sbdata" / "numba" / digest.hexdigest()[:16]
+        candidates.append(Path(numba.config.CACHE_DIR) / f"sbdata-{name}")
+    with contextlib.suppress(RuntimeError):  # no home directory
+        candidates.append(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "sbdata" / "numba" / name)
+    user = os.getuid() if hasattr(os, "getuid") else "user"
+    candidates.append(Path(tempfile.gettempdir()) / f"sbdata-numba-{user}" / name)
+    return next((c for c in candidates if _writable(c)), None)
 
 
 @contextlib.contextmanager
-def _cache_dir() -> Iterator[None]:
-    """numba picks a function's cache folder when it is decorated: point it at `kernel_cache_dir()`."""
+def _cache_dir(directory: Path) -> Iterator[None]:
+    """numba picks a function's cache folder when it is decorated: point it at `directory`."""
     before = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = str(kernel_cache_dir())
+    numba.config.CACHE_DIR = str(directory)
     try:
         yield
     finally:
@@ -54,8 +72,21 @@ def _cache_dir() -> Iterator[None]:
 
 
 def _compile(fn: Callable, **options) -> numba.core.registry.CPUDispatcher:
-    with _cache_dir():
-        return njit(cache=True, error_model="numpy", **options)(fn)
+    """`fn` compiled with numba, cached in `kernel_cache_dir()`, or not cached at all: a cache numba keeps
+    anywhere else (no writable folder, NUMBA_CACHE_LOCATOR_CLASSES) could serve stale kernels."""
+    directory = kernel_cache_dir()
+    if directory is not None:
+        with _cache_dir(directory):
+            dispatcher = njit(cache=True, error_model="numpy", **options)(fn)
+        if Path(getattr(dispatcher._cache, "_cache_path", "/")).is_relative_to(directory):
+            return dispatcher
+    warnings.warn(
+        f"sbdata's numba kernels are not cached (no writable cache folder, or numba chose another): {fn.__name__} "
+        "compiles in every process",
+        RuntimeWarning,
+        stacklevel=3,
+    )
+    return njit(cache=False, error_model="numpy", **options)(fn)
 
 
 def kernel(fn: Callable) -> numba.core.registry.CPUDispatcher:

@@ -366,6 +366,7 @@ def accounting(
 def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exp_values, c):
     """Write C1, productivity ($) and the reward into `accounting`'s rows from the zone means and occupants (B, Z).
 
+    out: `accounting`'s rows for the same step (its occupants row is the reward's head count).
     exp_values: exp of `accounting`'s exponents (B, Z); it is used as scratch and overwritten.
     """
     nb, nz = zone_temp.shape

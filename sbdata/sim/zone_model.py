@@ -144,23 +144,21 @@ def zone_adjacency(fp: FloorPlan, radius: int = 4) -> sp.csr_matrix:
 
 
 @inline_kernel
-def _csr_row_into(row, indptr, indices, data, x, i, fresh):
-    """row (B,) (+)= row i of a CSR matrix times x (cols, B), its terms summed in stored order.
+def _csr_row_into(row, indptr, indices, data, x, i):
+    """row (B,) = row i of a CSR matrix times x (cols, B), its terms summed from 0 in stored order.
 
-    fresh: row starts at 0 (its old values are not read). The terms go in passes of 8, 4 and 1 over the
-    batch, each a chain of adds in stored order: the same sum as one term a pass, with fewer loads and
-    stores of `row`.
+    The terms go in passes of 8, 4 and 1 over the batch, each a chain of adds in stored order: the same
+    sum as one term a pass, with fewer loads and stores of `row`.
     """
     jj, end, nb = indptr[i], indptr[i + 1], row.shape[0]
     if x.shape[1] == 1:  # one building: a scalar loop, the same sum
-        s = 0.0 if fresh else row[0]
+        s = 0.0
         for j in range(jj, end):
             s += data[j] * x[indices[j], 0]
         row[0] = s
         return
-    if fresh:
-        for b in range(nb):
-            row[b] = 0.0
+    for b in range(nb):
+        row[b] = 0.0
     while jj + 8 <= end:
         a0, a1, a2, a3 = data[jj], data[jj + 1], data[jj + 2], data[jj + 3]
         a4, a5, a6, a7 = data[jj + 4], data[jj + 5], data[jj + 6], data[jj + 7]
@@ -188,7 +186,7 @@ def csr_times(indptr, indices, data, x):
     """(rows, B) product of a CSR matrix with x (cols, B); each output sums its row's terms in stored order."""
     out = np.empty((indptr.shape[0] - 1, x.shape[1]))
     for i in prange(out.shape[0]):
-        _csr_row_into(out[i], indptr, indices, data, x, i, True)
+        _csr_row_into(out[i], indptr, indices, data, x, i)
     return out
 
 
@@ -210,7 +208,7 @@ def advance_nodes(indptr, indices, data, x, gain, node_zone, e, c, zone_q, outsi
         return new
     for i in prange(new.shape[0]):
         row = new[i]
-        _csr_row_into(row, indptr, indices, data, x, i, True)
+        _csr_row_into(row, indptr, indices, data, x, i)
         g, ei = gain[i], e[i]
         qz = zone_q[node_zone[i]]
         if g != 0.0:
