@@ -128,10 +128,15 @@ def _queries(seeds, work_day, arriving, leaving, p_arrive, p_depart, per_zone, t
                         pos = 0
                     u = doubles[pos]
                     pos += 1
-                    step = (-1 if u < p_depart else 0) if work[o] else (1 if u < p_arrive else 0)
-                    work[o] = work[o] != (step != 0)
-                    zone_count[o // per_zone] += step
-                    at_work += step
+                    if work[o]:
+                        if u < p_depart:
+                            work[o] = False
+                            zone_count[o // per_zone] -= 1
+                            at_work -= 1
+                    elif u < p_arrive:
+                        work[o] = True
+                        zone_count[o // per_zone] += 1
+                        at_work += 1
             elif arr or lea:
                 kind = ARRIVALS if arr else DEPARTURES
                 if drawers_for != kind:

@@ -138,6 +138,20 @@ def _of_mode(mode: int, off: float, heat: float, cool: float, passive_cool: floa
     return cool if mode == devices.COOL else passive_cool
 
 
+@inline_kernel
+def _mode_discharge(mode: int, supply_air_k: float, water_k: float, c: np.ndarray) -> float:
+    """Discharge air temperature (K) of a VAV in `mode`."""
+    return devices.vav_discharge(
+        devices.vav_damper(mode),
+        devices.vav_valve(mode),
+        supply_air_k,
+        water_k,
+        c[MAX_AIR_FLOW],
+        c[MAX_WATER_FLOW],
+        c[VAV_DISCHARGE_ABOVE_WATER] != 0.0,
+    )
+
+
 @batch_kernel
 def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_before, t_rec, t_inf, water_k, air_k, c):
     """Thermostats, VAVs and air handler at t_k from the pre-solve zone means (B, Z) (K).
@@ -161,18 +175,11 @@ def hvac_setup(mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_bef
         terms = np.empty(nz)
         t_mix[b] = devices.ahu_mixed_air(t_rec[b], t_inf[b], c[RECIRCULATION])
         t_sa[b] = devices.ahu_supply_air(t_mix[b], air_k[b], c[AHU_COOLING_SP_K])
-        by_mode = np.empty(4)
-        for m in range(4):  # every VAV is in one of four modes: its discharge is one of four numbers
-            by_mode[m] = devices.vav_discharge(
-                devices.vav_damper(m),
-                devices.vav_valve(m),
-                t_sa[b],
-                water_k[b],
-                c[MAX_AIR_FLOW],
-                c[MAX_WATER_FLOW],
-                c[VAV_DISCHARGE_ABOVE_WATER] != 0.0,
-            )
-        d_off, d_heat, d_cool, d_passive = by_mode[0], by_mode[1], by_mode[2], by_mode[3]
+        # Every VAV is in one of four modes, so its discharge is one of four numbers.
+        d_off = _mode_discharge(devices.OFF, t_sa[b], water_k[b], c)
+        d_heat = _mode_discharge(devices.HEAT, t_sa[b], water_k[b], c)
+        d_cool = _mode_discharge(devices.COOL, t_sa[b], water_k[b], c)
+        d_passive = _mode_discharge(devices.PASSIVE_COOL, t_sa[b], water_k[b], c)
         # Loop-invariant scalars and no indexed loads in the zone loop, so LLVM vectorises it.
         heat_sp, cool_sp, now, before = heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b]
         max_air = c[MAX_AIR_FLOW]
