@@ -4,6 +4,9 @@ Everything is float32, in the same operation order as sbsim's `TFSimulator`, so 
 counts and temperatures match it. One implicit step of `time_step_s` is solved by Jacobi
 iteration from the previous grid until the largest increment is <= `tolerance` K (or `limit`
 iterations); exterior CVs are reset to the outdoor temperature after every iteration.
+
+`jacobi_solve` runs the compiled solve of `sbdata.sim.grid_kernels`; `jacobi_solve_reference` is the
+same solve in numpy array passes, kept as its specification: both give the same bits.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sbdata.sim import grid_kernels as gk
 from sbdata.sim.config import BuildingConfig
 from sbdata.sim.floorplan import FloorPlan
 from sbdata.sim.physics import Physics
@@ -36,6 +40,83 @@ class ThermalGrid:
     exterior: np.ndarray  # bool
     mirrored: bool
     denominator: np.ndarray  # Den of spec §2.4 (W/K), summed in sbsim's order
+    layout: SolveLayout
+
+
+@dataclass(frozen=True)
+class SolveLayout:
+    """The coefficients as the compiled row passes read them (`sbdata.sim.grid_kernels`).
+
+    `bulk` holds the coefficients that the most interior CVs share, with two denominators;
+    `kind` (H, W) says per CV which denominator (BULK_A, BULK_B), or EXTERIOR, or SPECIAL: a CV
+    with other coefficients, recomputed in runs: run r covers columns run_lo[r]:run_hi[r] of its
+    row with the coefficients special[run_class[r]] (denominator in column DEN_A); the runs of row
+    i are run_rows[i]:run_rows[i + 1].
+    """
+
+    bulk: np.ndarray  # (10,) float32: KL, KR, KB, KT, VZ, UZ, HH, HV, DEN_A, DEN_B
+    kind: np.ndarray  # (H, W) uint8
+    run_rows: np.ndarray  # (H + 1,) int64
+    run_lo: np.ndarray  # (R,) int64
+    run_hi: np.ndarray
+    run_class: np.ndarray
+    special: np.ndarray  # (C, 10) float32
+
+
+def _unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a 2-D array and each row's index among them (np.unique(axis=0), ~10x faster)."""
+    a = np.ascontiguousarray(a)
+    items = a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).reshape(-1)
+    _, first, inverse = np.unique(items, return_index=True, return_inverse=True)
+    return a[first], inverse.reshape(-1)
+
+
+def _solve_layout(coefficients: list[np.ndarray], denominator: np.ndarray, exterior: np.ndarray) -> SolveLayout:
+    """Sort the CVs into bulk, exterior and special by their exact float32 coefficients."""
+    h, w = exterior.shape
+    per_cell = np.stack([*coefficients, denominator], axis=-1).astype(np.float32).reshape(h * w, -1)
+    bits = np.ascontiguousarray(per_cell.view(np.uint32))
+    rows, cls = _unique_rows(bits)
+    inside = ~exterior.ravel()
+    kind = np.full(h * w, gk.SPECIAL, np.uint8)
+    kind[~inside] = gk.EXTERIOR
+    bulk = np.zeros(10, np.float32)
+    bulk[gk.DEN_A] = bulk[gk.DEN_B] = 1.0
+    if inside.any():
+        # The bulk coefficients: those of the most interior CVs, whatever their denominator; its two commonest
+        # denominators are A and B.
+        face = _unique_rows(bits[:, : gk.DEN_A])[1]
+        main = np.bincount(face[inside]).argmax()
+        in_bulk = inside & (face == main)
+        classes, n = np.unique(cls[in_bulk], return_counts=True)
+        top = classes[np.argsort(-n, kind="stable")[:2]]
+        bulk[: gk.DEN_A] = rows[top[0], : gk.DEN_A].view(np.float32)
+        bulk[gk.DEN_A] = bulk[gk.DEN_B] = rows[top[0], gk.DEN_A].view(np.float32)
+        kind[in_bulk & (cls == top[0])] = gk.BULK_A
+        if len(top) > 1:
+            bulk[gk.DEN_B] = rows[top[1], gk.DEN_A].view(np.float32)
+            kind[in_bulk & (cls == top[1])] = gk.BULK_B
+    # Runs of SPECIAL CVs of one class along a row.
+    special = (kind == gk.SPECIAL).reshape(h, w)
+    label = np.where(special, cls.reshape(h, w), -1)
+    starts = special.copy()
+    starts[:, 1:] &= label[:, 1:] != label[:, :-1]
+    ends = special.copy()
+    ends[:, :-1] &= label[:, :-1] != label[:, 1:]
+    r, c0 = np.nonzero(starts)
+    c1 = np.nonzero(ends)[1] + 1
+    used, run_class = np.unique(label[r, c0], return_inverse=True)
+    table = np.zeros((len(used), 10), np.float32)
+    table[:, : gk.DEN_B] = rows[used].view(np.float32)
+    return SolveLayout(
+        bulk=bulk,
+        kind=kind.reshape(h, w),
+        run_rows=np.searchsorted(r, np.arange(h + 1)).astype(np.int64),
+        run_lo=c0.astype(np.int64),
+        run_hi=c1.astype(np.int64),
+        run_class=run_class.reshape(-1).astype(np.int64),
+        special=table,
+    )
 
 
 def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> ThermalGrid:
@@ -99,6 +180,9 @@ def build_thermal_grid(fp: FloorPlan, cfg: BuildingConfig, physics: Physics) -> 
         exterior=fp.exterior,
         mirrored=physics.mirrored_horizontal_neighbours,
         denominator=denominator,
+        layout=_solve_layout(
+            [k_left_u, k_right_u, k_bottom_v, k_top_v, vz, uz, h_horizontal, h_vertical], denominator, fp.exterior
+        ),
     )
 
 
@@ -116,6 +200,33 @@ def jacobi_solve(
     t_inf: (B,) outdoor temperature (K). Returns the new grid, the iterations used (B,) and the
     last iteration's max |increment| (B,), each building iterating until its own convergence.
     """
+    if limit < 1:
+        raise ValueError(f"the Jacobi iteration limit must be >= 1, got {limit}")
+    b, h, w = temp.shape
+    t_inf = np.asarray(t_inf, F32).reshape(b)
+    temp = np.ascontiguousarray(temp, F32)
+    input_q = np.ascontiguousarray(input_q, F32)
+    out = np.empty_like(temp)
+    iterations = np.zeros(b, np.int32)
+    last_delta = np.zeros(b, np.float64)
+    lay = grid.layout
+    gk.jacobi(b)(
+        temp, input_q, t_inf, grid.capacity, grid.time_step, lay.bulk, lay.kind, lay.run_rows, lay.run_lo,
+        lay.run_hi, lay.run_class, lay.special, F32(tolerance), int(limit), grid.mirrored,
+        np.empty((b, 2, h + 2, w + 2), F32), np.empty_like(temp), out, iterations, last_delta,
+    )  # fmt: skip
+    return out, iterations, last_delta
+
+
+def jacobi_solve_reference(
+    grid: ThermalGrid,
+    temp: np.ndarray,
+    input_q: np.ndarray,
+    t_inf: np.ndarray,
+    tolerance: float,
+    limit: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`jacobi_solve` in numpy array passes, the specification of the compiled solve (same bits, ~10x slower)."""
     b, h, w = temp.shape
     t_inf = np.asarray(t_inf, F32).reshape(b)
     t_col = t_inf[:, None, None]

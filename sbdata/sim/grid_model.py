@@ -2,20 +2,24 @@
 
 The state of one building is its (H, W) float32 temperature grid. A step injects each zone's VAV
 heat at its diffusers, runs sbsim's Jacobi solve against the outdoor temperature and then the
-within-room shuffle (spec §2.4, §2.6).
+within-room shuffle (spec §2.4, §2.6). The solve, the shuffle and the means run compiled
+(`sbdata.sim.grid_kernels`); `GridModel.reference()` is the same model on the numpy reference code
+of each, the same bits at a fraction of the speed (for tests and `bench/sim_speed.py --numpy`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from sbdata.sim import grid_kernels as gk
 from sbdata.sim.config import BuildingConfig
 from sbdata.sim.floorplan import FloorPlan
-from sbdata.sim.grid import ThermalGrid, build_thermal_grid, jacobi_solve
+from sbdata.sim.grid import ThermalGrid, build_thermal_grid, jacobi_solve, jacobi_solve_reference
 from sbdata.sim.physics import Physics
-from sbdata.sim.shuffle import ShuffleTable, build_shuffle_table, shuffle_room_air
+from sbdata.sim.shuffle import ShuffleTable, build_shuffle_table, shuffle_room_air, shuffle_room_air_reference
 
 
 @dataclass(frozen=True)
@@ -32,8 +36,13 @@ class GridModel:
     diffuser_cells: np.ndarray
     diffuser_zone: np.ndarray
     diffuser_share: np.ndarray
+    compiled: bool = True  # False: the numpy reference code (same bits, slower)
 
     fidelity = "grid"
+
+    def reference(self) -> GridModel:
+        """This model on the numpy reference solve, shuffle and means."""
+        return dataclasses.replace(self, compiled=False)
 
     @property
     def n_zones(self) -> int:
@@ -48,15 +57,27 @@ class GridModel:
 
     def zone_means(self, temp: np.ndarray) -> np.ndarray:
         """Mean air temperature of every zone (B, Z), K: float32 means in row-major cell order, as sbsim's."""
-        cells = temp.reshape(temp.shape[0], -1)[:, self.air_cells]
-        spans = list(zip(self.zone_starts, self.zone_starts + self.zone_counts, strict=True))
-        return np.array([[row[s:e].mean() for s, e in spans] for row in cells], np.float64)
+        flat = temp.reshape(temp.shape[0], -1)
+        if not self.compiled or flat.dtype != np.float32:  # the kernel sums float32, as numpy does for float32
+            cells = flat[:, self.air_cells]
+            spans = list(zip(self.zone_starts, self.zone_starts + self.zone_counts, strict=True))
+            return np.array([[row[s:e].mean() for s, e in spans] for row in cells], np.float64)
+        out = np.empty((flat.shape[0], self.n_zones))
+        gk.group_means(flat.shape[0])(flat, self.air_cells, self.zone_starts, self.zone_counts, out)
+        return out
 
     def recirculation(self, temp: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
         """Air-handler return temperature (B,), K: the whole grid's mean (sbsim) or the zones' air mean."""
         flat = temp.reshape(temp.shape[0], -1)
-        mean = flat.mean(axis=1) if self.physics.recirculation_whole_grid else flat[:, self.air_cells].mean(axis=1)
-        return mean.astype(np.float64)
+        if not self.physics.recirculation_whole_grid:
+            # numpy's mean as it always was: the gathered (B, N) array is column-major for B > 1, so numpy sums
+            # it cell after cell there, and pairwise for B = 1 (the float32 rounding depends on the batch).
+            return flat[:, self.air_cells].mean(axis=1).astype(np.float64)
+        if not self.compiled or flat.dtype != np.float32:
+            return flat.mean(axis=1).astype(np.float64)
+        out = np.empty(flat.shape[0])
+        gk.row_means(flat.shape[0])(flat, out)
+        return out
 
     def advance(
         self, temp: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list[np.random.Generator]
@@ -65,12 +86,15 @@ class GridModel:
         q = np.zeros((temp.shape[0], temp.shape[1] * temp.shape[2]), np.float32)
         q[:, self.diffuser_cells] = (zone_q[:, self.diffuser_zone] * self.diffuser_share).astype(np.float32)
         ph = self.physics
-        new, iterations, last = jacobi_solve(
+        solve, shuffle = jacobi_solve, shuffle_room_air
+        if not self.compiled:
+            solve, shuffle = jacobi_solve_reference, shuffle_room_air_reference
+        new, iterations, last = solve(
             self.grid, temp, q.reshape(temp.shape), outside_k, ph.convergence_tolerance_k, ph.iteration_limit
         )
         if self.shuffle is not None:
             for b in range(new.shape[0]):
-                shuffle_room_air(new[b].reshape(-1), self.shuffle, ph.shuffle_probability, rngs[b])
+                shuffle(new[b].reshape(-1), self.shuffle, ph.shuffle_probability, rngs[b])
         return new, iterations, last
 
     def set_zone_means(self, temp: np.ndarray, target_k: np.ndarray) -> None:
