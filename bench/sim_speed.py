@@ -1,17 +1,23 @@
 """Seconds per step and peak memory of the grid simulator on the three sbsim reference plan sizes.
 
-    python bench/sim_speed.py [--steps 21] [--plans 0.25 0.5 1.0]
+    python bench/sim_speed.py [--steps 21] [--repeats 3] [--plans 0.25 0.5 1.0] [--no-numpy]
 
-Each plan runs in its own process (so its peak RSS is its own), with sbsim's speed-measurement
-setup: fixed action 310 K / 285 K, replay weather from 2023-07-06 07:00 UTC (00:00 PDT), one untimed
-warm-up step, then `--steps` timed steps. The baseline is sbsim on this machine type
-(`shared/reference/sbsim/README.md`, "Speed of sbsim"): simulator-only seconds per step, peak RSS
-and mean Jacobi iterations per step over its window; the ratios printed are sbsim / sbdata.
+Each plan runs in its own process per code path (so its peak RSS is its own): the compiled grid
+step, then the same model on the numpy reference code (`GridModel.reference()`: the numpy solve,
+shuffle and means the compiled kernels reproduce bit for bit, i.e. the grid step before it was
+compiled), back to back. sbsim's speed-measurement setup: fixed action 310 K / 285 K, replay
+weather from 2023-07-06 07:00 UTC (00:00 PDT), one untimed warm-up step, then `--steps` timed
+steps; the window runs `--repeats` times from the same reset and the best mean is kept (the steps
+are the same work each time, so the best is the least disturbed by other load). The baseline is
+sbsim on this machine type (`shared/reference/sbsim/README.md`, "Speed of sbsim"): simulator-only
+seconds per step, peak RSS and mean Jacobi iterations per step over its window; the ratios printed
+are sbsim / sbdata, and numpy / compiled.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import resource
 import subprocess
@@ -30,7 +36,7 @@ SBSIM = {  # plan: (s/step simulator only, s/step RL path, peak RSS GB, mean ite
 }
 
 
-def measure(plan_name: str, steps: int) -> dict:
+def measure(plan_name: str, steps: int, repeats: int, numpy_code: bool) -> dict:
     from sbdata.sim.simulator import make_building, reset, step
     from sbdata.sim.weather import ReplayWeather
 
@@ -39,48 +45,65 @@ def measure(plan_name: str, steps: int) -> dict:
     t = time.perf_counter()
     building = make_building(plan, weather)
     build_s = time.perf_counter() - t
-    state = reset(building, 1688626800.0, 1, 294.0, seeds=[0], n_steps=steps + 1)
-    step(building, state, 310.0, 285.0)  # warm-up, untimed
-    iterations = []
-    t = time.perf_counter()
-    for _ in range(steps):
-        iterations.append(int(step(building, state, 310.0, 285.0)["iterations"][0]))
-    per_step = (time.perf_counter() - t) / steps
+    if numpy_code:
+        building = dataclasses.replace(building, thermal=building.thermal.reference())
+    best = np.inf
+    for _ in range(repeats):
+        state = reset(building, 1688626800.0, 1, 294.0, seeds=[0], n_steps=steps + 1)
+        step(building, state, 310.0, 285.0)  # warm-up, untimed (the first one also loads the kernels)
+        iterations = []
+        t = time.perf_counter()
+        for _ in range(steps):
+            iterations.append(int(step(building, state, 310.0, 285.0)["iterations"][0]))
+        best = min(best, (time.perf_counter() - t) / steps)
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9
     return {
         "plan": plan_name,
         "cells": int(plan.size),
         "build_s": build_s,
-        "s_per_step": per_step,
+        "s_per_step": best,
         "peak_rss_gb": peak_gb,
         "mean_iterations": float(np.mean(iterations)),
     }
 
 
+def child(name: str, args: argparse.Namespace, numpy_code: bool) -> dict:
+    command = [sys.executable, __file__, "--child", name, "--steps", str(args.steps), "--repeats", str(args.repeats)]
+    out = subprocess.run(
+        command + (["--numpy-child"] if numpy_code else []), capture_output=True, text=True, check=True
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=21, help="timed steps after the warm-up (default 21)")
+    parser.add_argument("--repeats", type=int, default=3, help="timed windows per run, best kept (default 3)")
     parser.add_argument("--plans", nargs="*", default=list(SBSIM), help="plan sizes (default 0.25 0.5 1.0)")
+    parser.add_argument("--no-numpy", action="store_true", help="skip the numpy reference runs")
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--numpy-child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(measure(args.child, args.steps)))
+        print(json.dumps(measure(args.child, args.steps, args.repeats, args.numpy_child)))
         return
-    header = f"{'plan':>5} {'cells':>8} {'s/step':>8} {'sbsim s/step':>12} {'speed-up':>9} {'RL-path x':>9} "
-    header += f"{'peak GB':>8} {'sbsim GB':>8} {'iters':>6} {'sbsim iters':>11}"
+    header = f"{'plan':>5} {'cells':>8} {'s/step':>8} {'numpy s/step':>12} {'x numpy':>8} {'sbsim s/step':>12} "
+    header += f"{'speed-up':>9} {'RL-path x':>9} {'peak GB':>8} {'numpy GB':>8} {'sbsim GB':>8} {'iters':>6} "
+    header += f"{'sbsim iters':>11}"
     print(header)
     for name in args.plans:
-        out = subprocess.run(
-            [sys.executable, __file__, "--child", name, "--steps", str(args.steps)],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        r = json.loads(out.stdout.strip().splitlines()[-1])
+        r = child(name, args, numpy_code=False)
+        ref = None if args.no_numpy else child(name, args, numpy_code=True)
+        if ref is not None and ref["mean_iterations"] != r["mean_iterations"]:
+            raise AssertionError(f"plan {name}: the numpy reference iterated differently ({ref} vs {r})")
         sim, rl, gb, iters = SBSIM[name]
+        old_s = (
+            f"{ref['s_per_step']:>12.3f} {ref['s_per_step'] / r['s_per_step']:>7.1f}x" if ref else f"{'-':>12} {'-':>8}"
+        )
+        old_gb = f"{ref['peak_rss_gb']:>8.2f}" if ref else f"{'-':>8}"
         print(
-            f"{name:>5} {r['cells']:>8} {r['s_per_step']:>8.3f} {sim:>12.2f} {sim / r['s_per_step']:>8.1f}x "
-            f"{rl / r['s_per_step']:>8.1f}x {r['peak_rss_gb']:>8.2f} {gb:>8.2f} {r['mean_iterations']:>6.1f} "
+            f"{name:>5} {r['cells']:>8} {r['s_per_step']:>8.3f} {old_s} {sim:>12.2f} {sim / r['s_per_step']:>8.1f}x "
+            f"{rl / r['s_per_step']:>8.1f}x {r['peak_rss_gb']:>8.2f} {old_gb} {gb:>8.2f} {r['mean_iterations']:>6.1f} "
             f"{iters:>11.1f}",
             flush=True,
         )
