@@ -98,11 +98,11 @@ def main() -> None:
             raise AssertionError(f"plan {name}: the numpy reference iterated differently ({ref} vs {r})")
         sim, rl, gb, iters = SBSIM[name]
         old_s = (
-            f"{ref['s_per_step']:>12.3f} {ref['s_per_step'] / r['s_per_step']:>7.1f}x" if ref else f"{'-':>12} {'-':>8}"
+            f"{ref['s_per_step']:>12.4f} {ref['s_per_step'] / r['s_per_step']:>7.1f}x" if ref else f"{'-':>12} {'-':>8}"
         )
         old_gb = f"{ref['peak_rss_gb']:>8.2f}" if ref else f"{'-':>8}"
         print(
-            f"{name:>5} {r['cells']:>8} {r['s_per_step']:>8.3f} {old_s} {sim:>12.2f} {sim / r['s_per_step']:>8.1f}x "
+            f"{name:>5} {r['cells']:>8} {r['s_per_step']:>8.4f} {old_s} {sim:>12.2f} {sim / r['s_per_step']:>8.1f}x "
             f"{rl / r['s_per_step']:>8.1f}x {r['peak_rss_gb']:>8.2f} {old_gb} {gb:>8.2f} {r['mean_iterations']:>6.1f} "
             f"{iters:>11.1f}",
             flush=True,

@@ -4,7 +4,7 @@ The state of one building is its (H, W) float32 temperature grid. A step injects
 heat at its diffusers, runs sbsim's Jacobi solve against the outdoor temperature and then the
 within-room shuffle (spec §2.4, §2.6). The solve, the shuffle and the means run compiled
 (`sbdata.sim.grid_kernels`); `GridModel.reference()` is the same model on the numpy reference code
-of each, the same bits at a fraction of the speed (for tests and `bench/sim_speed.py --numpy`).
+of each, the same bits at a fraction of the speed (for the tests and `bench/sim_speed.py`).
 """
 
 from __future__ import annotations
