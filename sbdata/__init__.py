@@ -6,7 +6,7 @@ Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summ
 
 import gymnasium as _gym
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 for _id, _scenario in (("sbdata/SB1-v0", "sb1-summer"), ("sbdata/SB1Winter-v0", "sb1-winter")):
     _gym.register(

@@ -57,11 +57,18 @@ INFO_KEYS = {
     "time_utc": "UTC epoch seconds at the end of the step",
     "step": "steps taken this episode",
 }
-"""Keys of every step's `info`, with units; `local_time` (ISO string) is added by `SB1Env`."""
+"""Keys of every step's `info`, with units; both envs add `local_time` (ISO 8601 string, US/Pacific)."""
+
+RENDER_MODES = ("rgb_array",)
 
 
 class ActionError(ValueError):
     """An action outside [-1, 1], not finite or of the wrong shape."""
+
+
+class RenderModeError(TypeError, ScenarioError):
+    """A render mode the envs do not draw (a TypeError too, so callers that probe for one, as
+    stable-baselines3's `make_vec_env` does with "rgb_array", can fall back)."""
 
 
 @dataclass(frozen=True)
@@ -181,7 +188,10 @@ class EnvCore:
 
     def native(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Native (water, air) setpoints (B,) of actions (B, 2) in [-1, 1]; `ActionError` otherwise."""
-        a = np.asarray(actions, np.float64)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "fiu":  # bool, complex, strings and objects are not setpoints
+            raise ActionError(f"actions must be real numbers, got an array of dtype {raw.dtype}")
+        a = raw.astype(np.float64)
         if a.shape != (self.batch, 2):
             raise ActionError(f"actions must have shape ({self.batch}, 2) for this env, got {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -232,6 +242,17 @@ class EnvCore:
 
     def done(self) -> np.ndarray:
         return self.state.k >= self.n_steps
+
+    def frame(self, i: int) -> np.ndarray:
+        """Building i drawn as an RGB frame (H, W, 3) uint8: zone air by temperature (12-32 °C)."""
+        from sbdata.render import floor_image
+
+        if self.state is None:
+            raise SimulationError("call reset() before render()")
+        fp = self.building.floorplan
+        if self.building.fidelity == "grid":
+            return floor_image(fp, cell_temp_k=self.state.temp[i])
+        return floor_image(fp, zone_temp_k=self.state.zone_temp[i])
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Step every building: (obs (B, F), reward (B,), truncated (B,), info of (B,) arrays)."""
@@ -302,6 +323,27 @@ def _local_time(t_utc: float) -> str:
     return datetime.fromtimestamp(t_utc, UTC).astimezone(ZoneInfo("US/Pacific")).isoformat()
 
 
+def _local_times(t_utc: np.ndarray) -> np.ndarray:
+    """ISO local times (object array) of UTC epoch seconds (B,); one conversion per distinct time."""
+    values, inverse = np.unique(np.asarray(t_utc, np.float64), return_inverse=True)
+    return np.array([_local_time(float(v)) for v in values], dtype=object)[inverse]
+
+
+def _check_render_mode(render_mode: str | None) -> str | None:
+    """`render_mode` if it is None or one the envs draw; a `RenderModeError` otherwise."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise RenderModeError(f"unknown render_mode {render_mode!r}: allowed are None and {', '.join(RENDER_MODES)}")
+    return render_mode
+
+
+def _with_masks(info: dict[str, np.ndarray], batch: int) -> dict[str, np.ndarray]:
+    """Gymnasium's vector-info convention: every key gets a `_key` mask of the envs that set it (all)."""
+    out = dict(info)
+    for key in info:
+        out[f"_{key}"] = np.ones(batch, bool)
+    return out
+
+
 class SB1Env(gym.Env):
     """One SB1 building as a Gymnasium env (see `EnvConfig` for the keywords).
 
@@ -311,11 +353,13 @@ class SB1Env(gym.Env):
     An episode is the scenario's days x 288 steps of 300 s; its last step returns truncated=True.
     `reset(seed=s)` seeds that episode's occupants (and the grid's shuffle); without a seed the next
     episode seed comes from the env's own generator. info: `INFO_KEYS` plus `local_time`.
+    render_mode="rgb_array": `render()` returns the floor plan coloured by zone air temperature.
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, render_mode: str | None = None, **kwargs) -> None:
+        self.render_mode = _check_render_mode(render_mode)
         self.core = EnvCore(make_config(**kwargs), batch=1)
         self.observation_space = self.core.observation_space
         self.action_space = self.core.action_space
@@ -329,7 +373,7 @@ class SB1Env(gym.Env):
         return obs[0], info
 
     def step(self, action):
-        a = np.asarray(action, np.float64)
+        a = np.asarray(action)
         if a.shape != (2,):
             raise ActionError(f"action must have shape (2,), got {a.shape}")
         obs, reward, truncated, info = self.core.step(a[None, :])
@@ -337,15 +381,23 @@ class SB1Env(gym.Env):
         out["local_time"] = _local_time(out["time_utc"])
         return obs[0], float(reward[0]), False, bool(truncated[0]), out
 
+    def render(self):
+        """The current frame (H, W, 3) uint8 with render_mode="rgb_array"; None (with a warning) otherwise."""
+        if self.render_mode is None:
+            gym.logger.warn("render() was called without a render_mode: make the env with render_mode='rgb_array'")
+            return None
+        return self.core.frame(0)
+
 
 class SB1VectorEnv(VectorEnv):
     """B SB1 buildings stepped together by the batch kernels, with gymnasium 1.0's next-step autoreset."""
 
-    metadata = {"autoreset_mode": "next_step"}
+    metadata = {"autoreset_mode": "next_step", "render_modes": list(RENDER_MODES), "render_fps": 4}
 
-    def __init__(self, num_envs: int = 1, **kwargs) -> None:
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ScenarioError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        self.render_mode = _check_render_mode(render_mode)
         self.core = EnvCore(make_config(**kwargs), batch=num_envs)
         self.num_envs = num_envs
         self.single_observation_space = self.core.observation_space
@@ -370,19 +422,29 @@ class SB1VectorEnv(VectorEnv):
         episode = [
             int(s) if s is not None else int(r.integers(2**31 - 1)) for s, r in zip(seeds, self._rngs, strict=True)
         ]
+        return self._reset_episodes(episode)
+
+    def _reset_episodes(self, episode: list[int]) -> tuple[np.ndarray, dict]:
         obs = self.core.reset(episode)
         self._autoreset[:] = False
-        return obs.copy(), {"episode_seed": np.array(episode)}
+        info = {"episode_seed": np.array(episode), "local_time": _local_times(self.core.state.t)}
+        return obs.copy(), _with_masks(info, self.num_envs)
 
     def step(self, actions):
         if self._autoreset.any():
             # Every episode has the same length, so all of them end together; they restart now and
             # this step's actions are ignored (gymnasium 1.0 next-step autoreset).
-            episode = [int(r.integers(2**31 - 1)) for r in self._rngs]
-            obs = self.core.reset(episode)
-            self._autoreset[:] = False
+            obs, info = self._reset_episodes([int(r.integers(2**31 - 1)) for r in self._rngs])
             zeros = np.zeros(self.num_envs, bool)
-            return obs.copy(), np.zeros(self.num_envs), zeros, zeros.copy(), {"episode_seed": np.array(episode)}
-        obs, reward, truncated, info = self.core.step(np.asarray(actions, np.float64))
+            return obs, np.zeros(self.num_envs), zeros, zeros.copy(), info
+        obs, reward, truncated, info = self.core.step(np.asarray(actions))
+        info["local_time"] = _local_times(info["time_utc"])
         self._autoreset = truncated.copy()
-        return obs.copy(), reward, np.zeros(self.num_envs, bool), truncated, info
+        return obs.copy(), reward, np.zeros(self.num_envs, bool), truncated, _with_masks(info, self.num_envs)
+
+    def render(self):
+        """One frame (H, W, 3) uint8 per building with render_mode="rgb_array"; None (with a warning) otherwise."""
+        if self.render_mode is None:
+            gym.logger.warn("render() was called without a render_mode: make the env with render_mode='rgb_array'")
+            return None
+        return tuple(self.core.frame(i) for i in range(self.num_envs))

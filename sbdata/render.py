@@ -106,3 +106,29 @@ def render_grid(floorplan: FloorPlan, temp_k: np.ndarray, path: str | Path, titl
     dpi = max(120, int(np.ceil(1.5 * max(w, h) / long_in)))
     fig.savefig(path, dpi=dpi, format="png")
     return path
+
+
+FRAME_RANGE_K = (285.15, 305.15)  # 12-32 °C: one fixed colour scale, so frames of an episode compare
+
+
+def floor_image(floorplan: FloorPlan, zone_temp_k: np.ndarray | None = None, cell_temp_k: np.ndarray | None = None):
+    """An RGB frame (H, W, 3) uint8 of the building: zone air coloured by temperature on a fixed 12-32 °C
+    coolwarm scale, walls mid grey, exterior light grey. Give zone means (Z,) K, or a cell grid (H, W) K."""
+    from matplotlib import colormaps
+
+    zone = floorplan.zone_id
+    air = zone >= 0
+    if cell_temp_k is not None:
+        temp = np.asarray(cell_temp_k, np.float64)
+    elif zone_temp_k is not None:
+        temp = np.asarray(zone_temp_k, np.float64)[np.where(air, zone, 0)]
+    else:
+        raise ValueError("floor_image needs zone_temp_k or cell_temp_k")
+    if temp.shape != floorplan.shape:
+        raise ValueError(f"temperatures of shape {temp.shape} do not match the floor plan {floorplan.shape}")
+    lo, hi = FRAME_RANGE_K
+    scaled = np.clip((np.nan_to_num(temp, nan=lo) - lo) / (hi - lo), 0.0, 1.0)
+    rgba = colormaps["coolwarm"](scaled)
+    rgba[~air] = WALL_RGBA
+    rgba[floorplan.exterior] = EXTERIOR_RGBA
+    return (rgba[..., :3] * 255.0 + 0.5).astype(np.uint8)

@@ -309,7 +309,9 @@ def test_link_members_are_refused(generated, server):
 def test_cli_list_show_delete(generated, capsys):
     assert main(["datasets", "list", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert rows == [{"id": ID, "episodes": 3, "transitions": 864, "locked": True, "status": "installed"}]
+    assert rows == [
+        {"id": ID, "episodes": 3, "transitions": 864, "locked": True, "superseded_by": None, "status": "installed"}
+    ]
     assert main(["datasets", "show", ID]) == 0
     shown = json.loads(capsys.readouterr().out)
     assert shown["statistics"]["episodes"] == 3 and "data/main_data.hdf5" in shown["files"]

@@ -3,6 +3,7 @@
     import sbdata.datasets as sd
     ds = sd.load("sbdata/sb1-summer/schedule-v1", generate=True)   # a minari.MinariDataset
     buffer = sd.to_d3rlpy("sbdata/sb1-summer/schedule-v1")          # a d3rlpy ReplayBuffer, lossless
+    buffer, env = sd.get_minari("sbdata/sb1-summer/schedule-v2")     # d3rlpy's get_minari, aligned
 
 Ids are `sbdata/<scenario>/<policy>-v<N>`; recipes and locks live in the repository's `datasets/`,
 the data under Minari's root ($MINARI_DATASETS_PATH, default ~/.minari/datasets). DATASETS.md is the
@@ -15,7 +16,16 @@ from sbdata.datasets.d3rlpy_convert import to_d3rlpy_episodes, to_replay_buffer
 from sbdata.datasets.generate import Episodes, dataset_dir, minari_root
 from sbdata.datasets.recipes import DatasetError, Recipe, catalogue, get_recipe, parse_id
 from sbdata.datasets.remote import download, pack
-from sbdata.datasets.store import delete, generate, installed, listing, read_episodes, verify
+from sbdata.datasets.store import (
+    delete,
+    ensure_installed,
+    generate,
+    installed,
+    installed_here,
+    listing,
+    read_episodes,
+    verify,
+)
 
 DEFAULT_REMOTE_ENV = "SBDATA_REMOTE"
 
@@ -43,8 +53,20 @@ def load(dataset_id: str, generate_missing: bool = False, download_from: str | N
 
 
 def to_d3rlpy(dataset_id: str):
-    """The installed dataset as a d3rlpy `ReplayBuffer`, every transition kept (see `d3rlpy_convert`)."""
+    """The installed dataset as a d3rlpy `ReplayBuffer` (continuous, 2 actions), every transition kept
+    (see `d3rlpy_convert`)."""
     return to_replay_buffer(read_episodes(dataset_id))
+
+
+def get_minari(dataset_id: str, generate_missing: bool = False):
+    """`(ReplayBuffer, env)` like `d3rlpy.datasets.get_minari`, but with every episode aligned and kept.
+
+    d3rlpy's own `get_minari` loads these datasets too, but with Minari 0.5 (T + 1 observations per
+    episode) it shifts episode k by k rows; use this instead. The env is the dataset's
+    `recover_environment()`, wrapped in its time limit like d3rlpy's.
+    """
+    dataset = load(dataset_id, generate_missing=generate_missing)
+    return to_d3rlpy(dataset_id), dataset.recover_environment()
 
 
 __all__ = [
@@ -55,9 +77,12 @@ __all__ = [
     "dataset_dir",
     "delete",
     "download",
+    "ensure_installed",
     "generate",
+    "get_minari",
     "get_recipe",
     "installed",
+    "installed_here",
     "listing",
     "load",
     "minari_root",

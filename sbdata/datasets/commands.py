@@ -13,6 +13,7 @@ from sbdata.datasets import (
     download,
     generate,
     get_recipe,
+    installed_here,
     listing,
     pack,
     verify,
@@ -94,7 +95,18 @@ def run(args: argparse.Namespace) -> int:
         if args.all == (args.id is not None):
             raise DatasetError("give one dataset id or --all")
         recipes = catalogue() if args.all else [get_recipe(args.id)]
+        if args.all:
+            recipes = [r for r in recipes if r.superseded_by is None]
         for recipe in recipes:
+            if installed_here(recipe.id) and not args.force and not args.update_lock:
+                problems = verify(recipe.id)
+                if problems:
+                    raise DatasetError(
+                        f"{recipe.id} is installed but does not match its lock ({'; '.join(problems)}): "
+                        "pass --force to regenerate it"
+                    )
+                print(f"{recipe.id}: already installed and matches its lock (--force regenerates it)")
+                continue
             report = generate(recipe, force=args.force, update_lock=args.update_lock, progress=True)
             print(f"{report['id']}: {recipe.episodes} episodes in {report['total_s']:.1f} s -> {report['path']}")
         return 0

@@ -15,6 +15,9 @@ from sbdata.datasets.generate import Episodes
 
 def to_d3rlpy_episodes(episodes: Episodes) -> list:
     """One d3rlpy `Episode` per episode, float32, with every transition kept."""
+    from sbdata.d3rlpy_support import import_d3rlpy
+
+    import_d3rlpy()
     from d3rlpy.dataset import Episode
 
     out = []
@@ -37,7 +40,7 @@ def to_d3rlpy_episodes(episodes: Episodes) -> list:
 
 
 def to_replay_buffer(episodes: Episodes):
-    """A d3rlpy `ReplayBuffer` (infinite) holding `episodes`."""
-    from d3rlpy.dataset import InfiniteBuffer, ReplayBuffer
+    """A d3rlpy `ReplayBuffer` (infinite, continuous, 2 actions) holding `episodes`."""
+    from sbdata.d3rlpy_support import replay_buffer
 
-    return ReplayBuffer(InfiniteBuffer(), episodes=to_d3rlpy_episodes(episodes))
+    return replay_buffer(to_d3rlpy_episodes(episodes))

@@ -15,28 +15,39 @@ def render_catalogue() -> str:
     """The Markdown table of every dataset: recipe, size, statistics and checksum."""
     lines = [
         "| id | policy | episodes (transitions) | seeds | size | daily cost $ (mean ± sd) | CO2 kg | comfort viol. % "
-        "| return | main_data.hdf5 sha256 |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| return | score refs (random, floor) | main_data.hdf5 sha256 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in catalogue():
+        if r.superseded_by is not None:
+            continue  # listed below the table
         policy = r.policy + "".join(f", {k}={v}" for k, v in sorted(r.policy_options.items()))
         seeds = f"{r.seed}–{r.seed + r.episodes - 1}"
         if not lock_path(r).exists():
             lines.append(
-                f"| `{r.id}` | {policy} | {r.episodes} ({r.transitions:,}) | {seeds} | not generated yet |||||"
+                f"| `{r.id}` | {policy} | {r.episodes} ({r.transitions:,}) | {seeds} | not generated yet ||||||"
             )
             continue
         lock = read_lock(r)
         s = lock["statistics"]
         size = sum(f["bytes"] for f in lock["files"].values()) / 1e6
         sha = lock["files"]["data/main_data.hdf5"]["sha256"]
+        ref = lock.get("reference_scores")
+        refs = f"{ref['ref_min_score']:.3f}, {ref['ref_max_score']:.3f}" if ref else "none"
         lines.append(
             f"| `{r.id}` | {policy} | {s['episodes']} ({s['transitions']:,}) | {seeds} | {size:.1f} MB | "
             f"{s['daily_cost_usd']['mean']:.2f} ± {s['daily_cost_usd']['std']:.2f} | "
             f"{s['co2_kg']['mean']:.2f} ± {s['co2_kg']['std']:.2f} | "
             f"{s['comfort_violation_pct']['mean']:.2f} | {s['return']['mean']:.2f} ± {s['return']['std']:.2f} | "
-            f"`{sha[:16]}…` |"
+            f"{refs} | `{sha[:16]}…` |"
         )
+    old = [r for r in catalogue() if r.superseded_by is not None]
+    if old:
+        lines += [
+            "",
+            "Superseded (still loadable and verifiable when installed or downloaded; this sbdata cannot regenerate "
+            "them bit for bit): " + ", ".join(f"`{r.id}` (by `{r.superseded_by}`)" for r in old) + ".",
+        ]
     return "\n".join(lines)
 
 

@@ -24,8 +24,8 @@ from tqdm import tqdm
 import sbdata
 from sbdata.datasets.recipes import DatasetError, Recipe, parse_id
 from sbdata.env import INFO_KEYS, SB1VectorEnv
-from sbdata.floor import utc_offset_hours
 from sbdata.policies import Bounds, make_policy
+from sbdata.sim.clock import utc_offset_hours
 
 INFO_FIELDS = tuple(INFO_KEYS)
 
@@ -96,19 +96,32 @@ def rollout(recipe: Recipe, progress: bool = False) -> Episodes:
 
 
 def env_spec(recipe: Recipe) -> gym.envs.registration.EnvSpec:
-    """The registered env spec with the recipe's keywords, so `recover_environment()` rebuilds the env."""
+    """The registered env spec with the recipe's keywords and the episode length, so `recover_environment()`
+    rebuilds the env (and tools that read `max_episode_steps`, such as d3rlpy's `get_minari`, find it)."""
     base = gym.spec("sbdata/SB1-v0")
     kwargs = {**base.kwargs, **recipe.env_kwargs()}
     for k, v in list(kwargs.items()):
         if isinstance(v, tuple | list):
             kwargs[k] = [float(x) for x in v]
     return gym.envs.registration.EnvSpec(
-        id=base.id, entry_point=base.entry_point, kwargs=kwargs, vector_entry_point=base.vector_entry_point
+        id=base.id,
+        entry_point=base.entry_point,
+        kwargs=kwargs,
+        vector_entry_point=base.vector_entry_point,
+        max_episode_steps=recipe.transitions // recipe.episodes,
     )
 
 
-def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, force: bool = False) -> Path:
+def write_minari(
+    recipe: Recipe,
+    episodes: Episodes,
+    reference_scores: tuple[float, float],
+    root: Path | None = None,
+    force: bool = False,
+) -> Path:
     """Write `episodes` as the Minari dataset `recipe.id` under `root`; returns its directory.
+
+    `reference_scores` (ref_min_score, ref_max_score) go into the metadata for `minari.get_normalized_score`.
 
     Raises `DatasetError` if the id exists and `force` is False. The write happens in a staging root
     on the same file system and ends with a rename, so the id is either absent, the old dataset, or
@@ -119,10 +132,9 @@ def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, f
 
     root = root or minari_root()
     target = dataset_dir(recipe.id, root)
-    if target.exists() and not force:
+    if (target / "data" / "metadata.json").exists() and not force:
         raise DatasetError(f"dataset {recipe.id} already exists at {target}: pass --force to replace it")
-    staging = root / ".staging" / uuid.uuid4().hex
-    staging.mkdir(parents=True)
+    staging = staging_dir(root)
     buffers = [
         EpisodeBuffer(
             id=i,
@@ -154,6 +166,8 @@ def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, f
             action_space=env.action_space,
             observation_space=env.observation_space,
             requirements=[f"sbdata=={sbdata.__version__}"],
+            ref_min_score=float(reference_scores[0]),
+            ref_max_score=float(reference_scores[1]),
             data_format="hdf5",
         )
         built = staging / recipe.id
@@ -170,6 +184,32 @@ def write_minari(recipe: Recipe, episodes: Episodes, root: Path | None = None, f
         with contextlib.suppress(OSError):
             (root / ".staging").rmdir()
     return target
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def staging_dir(root: Path) -> Path:
+    """A new private folder under `root/.staging`, named `<pid>-<uuid>`; folders left there by processes
+    that no longer run (killed mid-write) are removed first."""
+    base = root / ".staging"
+    if base.is_dir():
+        for old in base.iterdir():
+            pid = old.name.split("-", 1)[0]
+            if pid.isdigit() and not _alive(int(pid)):
+                shutil.rmtree(old, ignore_errors=True)
+    for leftover in root.glob("sbdata/*/.*.old-*"):  # an install swapped out but not yet removed
+        shutil.rmtree(leftover, ignore_errors=True)
+    path = base / f"{os.getpid()}-{uuid.uuid4().hex}"
+    path.mkdir(parents=True)
+    return path
 
 
 def install_dir(complete: Path, target: Path) -> None:

@@ -121,8 +121,9 @@ def simulator_settings(recipe: Recipe) -> dict:
     }
 
 
-def make_lock(recipe: Recipe, episodes: Episodes, directory: Path) -> dict:
+def make_lock(recipe: Recipe, episodes: Episodes, directory: Path, reference_scores: tuple[float, float]) -> dict:
     return {
+        "reference_scores": {"ref_min_score": reference_scores[0], "ref_max_score": reference_scores[1]},
         "id": recipe.id,
         "recipe_sha256": recipe.sha256(),
         "arrays": array_digests(episodes),

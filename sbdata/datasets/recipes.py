@@ -10,11 +10,11 @@ import hashlib
 import os
 import re
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from sbdata.policies import POLICIES
-from sbdata.scenarios import SCENARIOS
+from sbdata.scenarios import HELD_OUT_MAX, HELD_OUT_SEED_BASE, SCENARIOS
 
 ID_PATTERN = re.compile(r"^sbdata/(?P<scenario>[a-z0-9][a-z0-9-]*)/(?P<name>[a-z0-9][a-z0-9-]*)-v(?P<version>\d+)$")
 REPO_CATALOGUE = Path(__file__).resolve().parents[2] / "datasets"
@@ -25,7 +25,17 @@ def catalogue_dir() -> Path:
     return Path(os.environ.get("SBDATA_CATALOGUE", REPO_CATALOGUE))
 
 
-RECIPE_KEYS = {"id", "scenario", "policy", "episodes", "seed", "description", "policy_options", "env"}
+RECIPE_KEYS = {
+    "id",
+    "scenario",
+    "policy",
+    "episodes",
+    "seed",
+    "description",
+    "policy_options",
+    "env",
+    "supersedes",
+}
 POLICY_OPTION_KEYS = {"noise_sigma", "water_k", "air_k", "seed"}
 ENV_KEYS = {
     "fidelity",
@@ -57,6 +67,8 @@ class Recipe:
     policy_options: dict = field(default_factory=dict)
     env: dict = field(default_factory=dict)
     path: Path | None = None
+    supersedes: str | None = None  # the older id this one replaces (declared in the newer recipe)
+    superseded_by: str | None = None  # the newer id that replaces this one (found in the catalogue)
 
     @property
     def version(self) -> int:
@@ -121,6 +133,18 @@ def read_recipe(path: str | Path) -> Recipe:
     bad = set(env) - ENV_KEYS
     if bad:
         raise DatasetError(f"{where}: unknown env keys {sorted(bad)}; allowed are {sorted(ENV_KEYS)}")
+    supersedes = raw.get("supersedes")
+    if supersedes is not None:
+        if not isinstance(supersedes, str):
+            raise DatasetError(f"{where}: supersedes must be a dataset id, got {supersedes!r}")
+        parse_id(supersedes)
+    held_out = range(HELD_OUT_SEED_BASE, HELD_OUT_SEED_BASE + HELD_OUT_MAX)
+    seeds = range(raw["seed"], raw["seed"] + raw["episodes"])
+    if seeds.start < held_out.stop and held_out.start < seeds.stop:
+        raise DatasetError(
+            f"{where}: episode seeds {seeds.start}-{seeds.stop - 1} overlap the held-out evaluation seeds "
+            f"{held_out.start}-{held_out.stop - 1} (`sbdata evaluate`); pick another seed"
+        )
     return Recipe(
         id=raw["id"],
         scenario=raw["scenario"],
@@ -131,6 +155,7 @@ def read_recipe(path: str | Path) -> Recipe:
         policy_options=options,
         env=env,
         path=path,
+        supersedes=supersedes,
     )
 
 
@@ -150,9 +175,16 @@ def get_recipe(dataset_id: str) -> Recipe:
     recipe = read_recipe(path)
     if recipe.id != dataset_id:
         raise DatasetError(f"recipe {path} declares id {recipe.id!r}, expected {dataset_id!r}")
-    return recipe
+    newer = [r.id for r in _read_all() if r.supersedes == dataset_id]
+    return replace(recipe, superseded_by=newer[0]) if newer else recipe
+
+
+def _read_all() -> list[Recipe]:
+    return [read_recipe(p) for p in catalogue_dir().glob("*/*.toml")]
 
 
 def catalogue() -> list[Recipe]:
-    """Every recipe in the catalogue, sorted by id."""
-    return sorted((read_recipe(p) for p in catalogue_dir().glob("*/*.toml")), key=lambda r: r.id)
+    """Every recipe in the catalogue, sorted by id, each with the id that supersedes it (if any)."""
+    recipes = _read_all()
+    newer = {r.supersedes: r.id for r in recipes if r.supersedes}
+    return sorted((replace(r, superseded_by=newer.get(r.id)) for r in recipes), key=lambda r: r.id)

@@ -25,10 +25,9 @@ import tempfile
 import urllib.error
 import urllib.parse
 import urllib.request
-import uuid
 from pathlib import Path, PurePosixPath
 
-from sbdata.datasets.generate import dataset_dir, install_dir, minari_root
+from sbdata.datasets.generate import dataset_dir, install_dir, minari_root, staging_dir
 from sbdata.datasets.locks import compare, file_digests, read_lock
 from sbdata.datasets.recipes import DatasetError, get_recipe, parse_id
 
@@ -142,11 +141,32 @@ def safe_members(tar: tarfile.TarFile, allowed: set[str] | None) -> list[tarfile
     return members
 
 
+def _check_entry(dataset_id: str, entry, remote: str) -> tuple[str, int, str]:
+    """(archive URL, size in bytes, sha256) of an index entry; `DatasetError` naming what is wrong with it."""
+    where = f"remote index {remote}: entry {dataset_id}"
+    if not isinstance(entry, dict):
+        raise DatasetError(f"{where} is not an object with url, bytes and sha256")
+    missing = sorted({"url", "bytes", "sha256"} - set(entry))
+    if missing:
+        raise DatasetError(f"{where} lacks {', '.join(missing)}")
+    size, sha256, url = entry["bytes"], entry["sha256"], entry["url"]
+    if isinstance(size, bool) or not isinstance(size, int) or size <= 0:
+        raise DatasetError(f"{where}: bytes must be a whole number > 0, got {size!r}")
+    if not (isinstance(sha256, str) and len(sha256) == 64 and all(c in "0123456789abcdef" for c in sha256)):
+        raise DatasetError(f"{where}: sha256 must be 64 lowercase hex digits, got {sha256!r}")
+    if not isinstance(url, str) or not url:
+        raise DatasetError(f"{where}: url must be a non-empty string, got {url!r}")
+    absolute = urllib.parse.urljoin(_index_url(remote), url)
+    if urllib.parse.urlparse(absolute).scheme not in ("http", "https"):
+        raise DatasetError(f"{where}: archive URL {absolute!r} is not http(s); only http(s) archives are fetched")
+    return absolute, size, sha256
+
+
 def download(dataset_id: str, remote: str, force: bool = False) -> Path:
     """Install `dataset_id` from `remote` (see the module docstring); returns its directory."""
     parse_id(dataset_id)
     target = dataset_dir(dataset_id)
-    if target.exists() and not force:
+    if (target / "data" / "metadata.json").exists() and not force:
         raise DatasetError(f"dataset {dataset_id} is already installed at {target}: pass --force to replace it")
     if remote.startswith("hf://"):
         return _download_minari(dataset_id, remote, force)
@@ -158,14 +178,13 @@ def download(dataset_id: str, remote: str, force: bool = False) -> Path:
         raise DatasetError(
             f"remote {remote} has no dataset {dataset_id} (it has {', '.join(sorted(index['datasets'])) or 'none'})"
         )
-    url = urllib.parse.urljoin(_index_url(remote), entry["url"])
-    staging = minari_root() / ".staging" / uuid.uuid4().hex
-    staging.mkdir(parents=True)
+    url, size, sha256 = _check_entry(dataset_id, entry, remote)
+    staging = staging_dir(minari_root())
     try:
         archive = staging / "archive.tar.gz"
-        digest = _download(url, archive, int(entry["bytes"]))
-        if digest != entry["sha256"]:
-            raise DatasetError(f"dataset archive {url} is corrupted: sha256 {digest}, the index says {entry['sha256']}")
+        digest = _download(url, archive, size)
+        if digest != sha256:
+            raise DatasetError(f"dataset archive {url} is corrupted: sha256 {digest}, the index says {sha256}")
         unpacked = staging / "dataset"
         try:
             with tarfile.open(archive, "r:gz") as tar:

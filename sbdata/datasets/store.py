@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import shutil
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+import sbdata
 from sbdata.datasets.generate import INFO_FIELDS, Episodes, dataset_dir, minari_root, rollout, write_minari
 from sbdata.datasets.locks import array_digests, compare, file_digests, lock_path, make_lock, read_lock, write_lock
 from sbdata.datasets.recipes import DatasetError, Recipe, catalogue, get_recipe, parse_id
@@ -19,8 +21,14 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
     With a lock present (and not `update_lock`), the new arrays must match it before anything is
     installed, and the installed files afterwards; otherwise the new lock is written next to the recipe.
     """
+    if recipe.superseded_by is not None:
+        raise DatasetError(
+            f"dataset {recipe.id} is superseded by {recipe.superseded_by}: this sbdata ({sbdata.__version__}) writes "
+            f"metadata it lacks, so it cannot regenerate it bit for bit (the version in its lock can). "
+            f"Generate {recipe.superseded_by}, or download {recipe.id} and check it with `sbdata datasets verify`"
+        )
     target = dataset_dir(recipe.id)
-    if target.exists() and not force:
+    if installed_here(recipe.id) and not force:
         raise DatasetError(f"dataset {recipe.id} already exists at {target}: pass --force to replace it")
     has_lock = lock_path(recipe).exists() and not update_lock
     lock = read_lock(recipe) if has_lock else None
@@ -31,16 +39,46 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
         problems = compare(lock, array_digests(episodes))
         if problems:
             raise DatasetError(f"{recipe.id}: the generated arrays do not match the lock: " + "; ".join(problems))
-    path = write_minari(recipe, episodes, force=force)
+    scores = reference_scores(recipe)
+    path = write_minari(recipe, episodes, scores, force=force)
     if lock is not None:
         problems = compare(lock, lock["arrays"], file_digests(path))
         if problems:
             shutil.rmtree(path, ignore_errors=True)
             raise DatasetError(f"{recipe.id}: the written files do not match the lock: " + "; ".join(problems))
     else:
-        lock = make_lock(recipe, episodes, path)
+        lock = make_lock(recipe, episodes, path, scores)
         write_lock(recipe, lock)
     return {"id": recipe.id, "path": str(path), "rollout_s": rollout_s, "total_s": time.perf_counter() - clock}
+
+
+def installed_here(dataset_id: str) -> bool:
+    """Whether the dataset is installed completely (its directory holds data/metadata.json)."""
+    return (dataset_dir(dataset_id) / "data" / "metadata.json").exists()
+
+
+def reference_scores(recipe: Recipe) -> tuple[float, float]:
+    """(ref_min_score, ref_max_score) for `minari.get_normalized_score`: the evaluation day's return under
+    random actions (mean over `sbdata.references.RANDOM_SEEDS`) and under the floor policy, in the
+    recipe's env. D4RL's convention (random = 0, expert = 1), with the floor as the expert."""
+    from sbdata.env import make_config
+    from sbdata.references import reference_days
+
+    reference = reference_days(make_config(**recipe.env_kwargs()))
+    return reference["random"]["episode_return"], reference["floor"]["episode_return"]
+
+
+def ensure_installed(dataset_ids: list[str], progress: bool = False) -> list[str]:
+    """Generate (from their recipes, checked against their locks) the datasets not installed yet; their ids."""
+    made = []
+    for dataset_id in sorted(set(dataset_ids)):
+        if not installed_here(dataset_id):
+            recipe = get_recipe(dataset_id)
+            if progress:
+                print(f"generating {dataset_id} (not installed under {minari_root()})", file=sys.stderr)
+            generate(recipe, force=dataset_dir(dataset_id).exists(), progress=progress)
+            made.append(dataset_id)
+    return made
 
 
 def read_episodes(dataset_id: str) -> Episodes:
@@ -49,6 +87,11 @@ def read_episodes(dataset_id: str) -> Episodes:
 
     path = dataset_dir(dataset_id)
     if not (path / "data" / "metadata.json").exists():
+        if path.exists():
+            raise DatasetError(
+                f"dataset {dataset_id} at {path} is incomplete (no data/metadata.json): generate or download it "
+                "again (no --force needed)"
+            )
         raise DatasetError(f"dataset {dataset_id} is not installed under {minari_root()}")
     ds = minari.load_dataset(dataset_id)
     eps = list(ds.iterate_episodes())
@@ -111,6 +154,7 @@ def listing() -> list[dict]:
             "episodes": r.episodes,
             "transitions": r.transitions,
             "locked": locked,
+            "superseded_by": r.superseded_by,
             "status": "missing",
         }
     for dataset_id in installed():

@@ -37,8 +37,15 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def read_card(name: str) -> tuple[dict, Path]:
-    folder = policy_dir() / name
+def policy_folder(name: str | Path) -> Path:
+    """The folder of policy `name`: a folder holding a card.json itself, else `policy_dir() / name`."""
+    path = Path(name)
+    return path if (path / "card.json").is_file() else policy_dir() / name
+
+
+def read_card(name: str | Path) -> tuple[dict, Path]:
+    """A policy's card and its checkpoint path; `PolicyError` when the card is missing or malformed."""
+    folder = policy_folder(name)
     card_path = folder / "card.json"
     if not card_path.exists():
         known = sorted(p.name for p in policy_dir().glob("*/card.json")) if policy_dir().exists() else []
@@ -52,7 +59,7 @@ def read_card(name: str) -> tuple[dict, Path]:
     return card, checkpoint
 
 
-def load_checkpoint(name: str = DEFAULT_SAC):
+def load_checkpoint(name: str | Path = DEFAULT_SAC):
     """The d3rlpy algorithm of policy `name`, after its file matched the sha256 on its card."""
     card, checkpoint = read_card(name)
     if not checkpoint.exists():
@@ -63,9 +70,9 @@ def load_checkpoint(name: str = DEFAULT_SAC):
             f"policy {name}: checkpoint {checkpoint} has sha256 {digest}, its card says {card['sha256']}; "
             "refusing to unpickle it"
         )
-    import d3rlpy
+    from sbdata.d3rlpy_support import import_d3rlpy
 
-    return d3rlpy.load_learnable(str(checkpoint), device="cpu")
+    return import_d3rlpy().load_learnable(str(checkpoint), device="cpu")
 
 
 def sac_policy(name: str = DEFAULT_SAC, stochastic: bool = False, seed: int = 0) -> Policy:

@@ -119,6 +119,9 @@ class Piece:
 
     def to_d3rlpy(self):
         """A d3rlpy `Episode` keeping all n transitions (a dummy last action/reward row, see d3rlpy_convert)."""
+        from sbdata.d3rlpy_support import import_d3rlpy
+
+        import_d3rlpy()
         from d3rlpy.dataset import Episode
 
         obs = self.observations.astype(np.float32)
