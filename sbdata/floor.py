@@ -20,7 +20,7 @@ import numpy as np
 from sbdata.env import EnvConfig
 from sbdata.evaluate import run_episodes
 from sbdata.policies import Bounds, make_policy
-from sbdata.sim.clock import local_fields
+from sbdata.sim.clock import utc_offset_hours
 from sbdata.sim.errors import WaterBelowOutsideError
 
 ROWS = (
@@ -30,14 +30,6 @@ ROWS = (
     ("min-action-300K", "min-action", 300.0),
     ("min-action-290K", "min-action", 290.0),
 )
-
-
-def utc_offset_hours(t_utc: float, tz: str = "US/Pacific") -> float:
-    """Hours to add to UTC to get local time at `t_utc` (e.g. -7 in PDT)."""
-    f = local_fields([t_utc], tz)
-    utc_hour = (t_utc % 86400.0) / 3600.0
-    offset = f["seconds"][0] / 3600.0 - utc_hour
-    return float((offset + 12.0) % 24.0 - 12.0)
 
 
 def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:

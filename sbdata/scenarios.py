@@ -114,6 +114,17 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+HELD_OUT_SEED_BASE = 50_000  # held-out occupancy seeds are 50,000 + i; dataset recipes may not use them
+HELD_OUT_MAX = 1_000
+
+
+def held_out_seeds(n: int) -> list[int]:
+    """The first `n` held-out occupancy seeds (`sbdata evaluate`; never used by a dataset recipe)."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= HELD_OUT_MAX:
+        raise ScenarioError(f"the number of held-out days must be a whole number in [1, {HELD_OUT_MAX}], got {n!r}")
+    return list(range(HELD_OUT_SEED_BASE, HELD_OUT_SEED_BASE + n))
+
+
 def get_scenario(name: str | Scenario, **changes) -> Scenario:
     """The scenario `name` (or a `Scenario`), with `changes` applied."""
     if isinstance(name, Scenario):

@@ -63,5 +63,21 @@ def parse_time(value: str | datetime | float, tz: str = "UTC") -> float:
         return float(value)
     dt = datetime.fromisoformat(value) if isinstance(value, str) else value
     if dt.tzinfo is None:
-        dt = dt.replace(tzinfo=_zone(tz))
+        zone = _zone(tz)
+        dt = dt.replace(tzinfo=zone)
+        back = datetime.fromtimestamp(dt.timestamp(), zone)
+        if back.replace(tzinfo=None) != dt.replace(tzinfo=None):
+            raise ValueError(
+                f"{dt.replace(tzinfo=None).isoformat()} does not exist in {tz}: the clocks skip it at the "
+                f"daylight-saving change (it would run from {back.replace(tzinfo=None).isoformat()}); give a time "
+                "that exists, or one with an explicit UTC offset"
+            )
     return dt.timestamp()
+
+
+def utc_offset_hours(t_utc: float, tz: str = "US/Pacific") -> float:
+    """Hours to add to UTC to get local time at `t_utc` (e.g. -7 in PDT)."""
+    f = local_fields([t_utc], tz)
+    utc_hour = (t_utc % 86400.0) / 3600.0
+    offset = f["seconds"][0] / 3600.0 - utc_hour
+    return float((offset + 12.0) % 24.0 - 12.0)

@@ -14,7 +14,10 @@ from pathlib import Path
 
 import jsonschema
 import numpy as np
-from scipy import stats
+
+from sbdata.intervals import interval
+from sbdata.jsonfiles import read_json, write_json, write_text_atomic
+from sbdata.references import normalised_score
 
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "eval"
 METRICS = (
@@ -33,32 +36,23 @@ def _schema(name: str) -> dict:
     return json.loads((SCHEMA_DIR / name).read_text())
 
 
-def load_records(results: Path) -> tuple[list[dict], list[str]]:
-    """Valid records, and one line per rejected record file."""
+def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], list[str]]:
+    """Valid records of `results/records` and of the `extra` record files, and one line per rejected file."""
     schema = _schema("record.schema.json")
     good, rejected = [], []
-    for path in sorted((results / "records").glob("*.json")):
+    paths = sorted((results / "records").glob("*.json")) + [Path(p) for p in extra]
+    for path in paths:
         if path.name.endswith(".failed.json"):
-            rejected.append(f"{path.name}: the run failed ({json.loads(path.read_text()).get('error', '?')})")
+            rejected.append(f"{path.name}: the run failed ({read_json(path, 'failed run record').get('error', '?')})")
             continue
         try:
-            record = json.loads(path.read_text())
+            record = read_json(path, "run record")
             jsonschema.validate(record, schema)
         except (ValueError, jsonschema.ValidationError) as exc:
             rejected.append(f"{path.name}: {getattr(exc, 'message', exc)}")
             continue
         good.append(record)
     return good, rejected
-
-
-def _interval(values: list[float]) -> dict:
-    a = np.asarray(values, np.float64)
-    n = len(a)
-    mean = float(a.mean())
-    if n < 2:
-        return {"mean": mean, "ci95": None, "n": n}
-    half = float(stats.t.ppf(0.975, n - 1) * a.std(ddof=1) / np.sqrt(n))
-    return {"mean": mean, "ci95": half, "n": n}
 
 
 REWARD_COLOURS = {"default": "tab:blue", "weights": "tab:orange", "time-adaptive": "tab:green"}
@@ -71,82 +65,126 @@ def reward_scheme(entry: dict) -> str:
     return "weights" if entry["params"].get("reward_weights") is not None else "default"
 
 
+def _score(record: dict, cost: float) -> float | None:
+    """The normalised score of `cost` against the record's references (0 random, 100 floor); None for
+    records that carry no random reference (sbdata 0.1 records, whose score was anchored on the schedule)."""
+    s = record["summary"]
+    if "random_usd" not in s:
+        return None
+    return normalised_score(cost, s["floor_usd"], s["random_usd"])
+
+
+def _is_converged(record: dict) -> bool:
+    return bool(record["summary"].get("convergence", {}).get("converged", False))
+
+
 def merge(records: list[dict]) -> list[dict]:
     """One leaderboard entry per (method, scenario, grid point), plus the measured baselines."""
     groups: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         run = r["run"]
-        key = json.dumps([run["method"], run["scenario"], run["algorithm"], run["params"], run["env"]], sort_keys=True)
+        key = json.dumps(
+            [r.get("kind", "study"), run["method"], run["scenario"], run["algorithm"], run["params"], run["env"]],
+            sort_keys=True,
+        )
         groups[key].append(r)
     entries, baselines = [], {}
     for rs in groups.values():
         run = rs[0]["run"]
         conv = [r["summary"]["converged"] for r in rs]
         s0 = rs[0]["summary"]
-        entries.append(
-            {
-                "method": run["method"],
-                "scenario": run["scenario"],
-                "algorithm": run["algorithm"],
-                "params": run["params"],
-                "env": run["env"],
-                "mix": run["params"].get("buffer", run["params"].get("dataset")),
-                "effective_gamma": rs[0]["effective_gamma"],
-                "seeds": sorted(r["run"]["seed"] for r in rs),
-                "budget": run["budget"],
-                "converged_last_k": conv[0].get("last_k"),
-                **{m: _interval([c[m] for c in conv]) for m in METRICS},
-                "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
-                "last_total_cost_usd": _interval([r["summary"]["last"]["total_cost_usd"] for r in rs]),
-                "floor_usd": s0["floor_usd"],
-                "schedule_usd": s0["schedule_usd"],
-                "datasets": {k: v for r in rs for k, v in r["datasets"].items()},
-                "sbdata_version": rs[0]["sbdata_version"],
-            }
-        )
+        entry = {
+            "kind": rs[0].get("kind", "study"),
+            "method": run["method"],
+            "scenario": run["scenario"],
+            "algorithm": run["algorithm"],
+            "params": run["params"],
+            "env": run["env"],
+            "mix": run["params"].get("buffer", run["params"].get("dataset")),
+            "effective_gamma": rs[0].get("effective_gamma"),
+            "seeds": sorted(r["run"]["seed"] for r in rs),
+            "budget": run["budget"],
+            "converged_last_k": conv[0].get("last_k"),
+            "converged_seeds": sum(_is_converged(r) for r in rs),
+            **{m: interval([c[m] for c in conv]) for m in METRICS if m != "normalised_score"},
+            "normalised_score": interval([_score(r, r["summary"]["converged"]["total_cost_usd"]) for r in rs]),
+            "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
+            "last_total_cost_usd": interval([r["summary"]["last"]["total_cost_usd"] for r in rs]),
+            "floor_usd": s0["floor_usd"],
+            "schedule_usd": s0["schedule_usd"],
+            "random_usd": s0.get("random_usd"),
+            "datasets": {k: v for r in rs for k, v in r.get("datasets", {}).items()},
+            "sbdata_version": rs[0]["sbdata_version"],
+        }
+        if entry["kind"] == "evaluation":
+            entry["policy"] = rs[0]["policy"]
+            entry["held_out_total_cost_usd"] = rs[0]["summary"]["held_out"]["total_cost_usd"]
+            entry["converged_seeds"] = None  # an evaluated agent is not trained here
+        entries.append(entry)
         if "water_bounds_k" not in run["params"]:  # the floor of the scenario's own action space
-            baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"])
+            baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"))
     for rs in groups.values():
         s0 = rs[0]["summary"]
-        baselines.setdefault(rs[0]["run"]["scenario"], (s0["floor_usd"], s0["schedule_usd"]))
-    for scenario, (floor, sched) in sorted(baselines.items()):
-        for name, cost in (("schedule", sched), ("min-action (floor)", floor)):
-            entries.append({"method": name, "scenario": scenario, "algorithm": "rule", "deterministic_cost_usd": cost})
+        baselines.setdefault(rs[0]["run"]["scenario"], (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd")))
+    for scenario, (floor, sched, random) in sorted(baselines.items()):
+        rows = (("schedule", sched), ("min-action (floor)", floor), ("random", random))
+        for name, cost in rows:
+            if cost is not None:
+                entries.append(
+                    {"method": name, "scenario": scenario, "algorithm": "rule", "deterministic_cost_usd": cost}
+                )
     return sorted(
         entries, key=lambda e: (e["scenario"], e.get("total_cost_usd", {}).get("mean", e.get("deterministic_cost_usd")))
     )
 
 
+def _cell(interval: dict | None, fmt: str) -> str:
+    return "" if interval is None else fmt.format(interval["mean"])
+
+
 def markdown(entries: list[dict], gaps: dict[str, list[dict]]) -> str:
     lines = [
-        "| scenario | method | mix | budget | γ_eff | seeds | cost $ (mean ± 95% CI) | electricity $ | gas $ | CO2 kg "
-        "| comfort % | gap to floor | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | method | mix | budget | γ_eff | seeds | converged | cost $ (mean ± 95% CI) | held-out $ "
+        "| electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in entries:
         if "deterministic_cost_usd" in e:
-            lines.append(f"| {e['scenario']} | {e['method']} | | | | | {e['deterministic_cost_usd']:.2f} | | | | | | |")
+            cost = e["deterministic_cost_usd"]
+            lines.append(f"| {e['scenario']} | {e['method']} | | | | | | {cost:.2f} | | | | | | | |")
             continue
         ci = e["total_cost_usd"]["ci95"]
         cost = f"{e['total_cost_usd']['mean']:.2f}" + (f" ± {ci:.2f}" if ci is not None else "")
+        held = e.get("held_out_total_cost_usd")
+        held_text = "" if held is None else f"{held['mean']:.2f}" + (f" ± {held['ci95']:.2f}" if held["ci95"] else "")
+        conv = "" if e["converged_seeds"] is None else f"{e['converged_seeds']}/{len(e['seeds'])}"
+        gamma = "" if e["effective_gamma"] is None else f"{e['effective_gamma']:.3f}"
         lines.append(
-            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | {e['effective_gamma']:.3f} | "
-            f"{len(e['seeds'])} | {cost} | "
+            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | {gamma} | "
+            f"{len(e['seeds'])} | {conv} | {cost} | {held_text} | "
             f"{e['electricity_cost_usd']['mean']:.2f} | {e['gas_cost_usd']['mean']:.3f} | {e['co2_kg']['mean']:.2f} | "
             f"{e['comfort_violation_pct']['mean']:.1f} | {e['gap_to_floor_pct']['mean']:+.2f}% | "
-            f"{e['normalised_score']['mean']:.0f} |"
+            f"{_cell(e['normalised_score'], '{:.0f}')} |"
         )
+    lines += [
+        "",
+        "converged: seeds whose last evaluations met the convergence criterion (`sbdata.train.common.convergence`). "
+        "score: 100 x (random - cost) / (random - floor), D4RL's convention on daily cost (0 = random actions, "
+        "100 = the floor); empty for records without a random reference.",
+    ]
     for scenario, rows in gaps.items():
         lines += ["", f"Gap decomposition, {scenario} (the paper's Table 2):", "", "| component | cost $ | % of gap |"]
         lines.append("|---|---|---|")
         for row in rows:
             share = "" if row["share_of_gap_pct"] is None else f"{row['share_of_gap_pct']:.0f}%"
-            cost = f"{row['cost_usd']:+.2f}" if row["component"].startswith("-") else f"{row['cost_usd']:.2f}"
+            cost = f"{row['cost_usd']:+.2f}" if row.get("difference") else f"{row['cost_usd']:.2f}"
             lines.append(f"| {row['component']} | {cost} | {share} |")
     return "\n".join(lines)
 
 
 def budget_label(entry: dict) -> str:
+    if entry.get("kind") == "evaluation":
+        return "evaluated"
     b = entry["budget"]
     return f"{b['iterations']} it" if entry["algorithm"] == "sac" else f"{b['offline_updates']} upd"
 
@@ -155,7 +193,8 @@ def _is_plain_sac(entry: dict) -> bool:
     """SAC with no ablation axis set: only a buffer, the coupled discount and the scenario's bounds."""
     p = entry["params"]
     return (
-        entry.get("algorithm") == "sac"
+        entry.get("kind", "study") == "study"
+        and entry.get("algorithm") == "sac"
         and set(p) <= {"buffer", "env_discount"}
         and p.get("env_discount", "coupled") == "coupled"
     )
@@ -166,6 +205,8 @@ def gap_decomposition(entries: list[dict]) -> dict[str, list[dict]]:
 
     Uses plain SAC (no ablation axis) at the largest budget that has both a schedule-only
     pre-filled buffer (schedule:1440 preferred) and an empty one; scenarios without both are left out.
+    The two difference rows hold the difference their label names (pre-filled - empty, empty - floor),
+    flagged `difference`; the others are cost levels.
     """
     out = {}
     for scenario in sorted({e["scenario"] for e in entries}):
@@ -186,25 +227,26 @@ def gap_decomposition(entries: list[dict]) -> dict[str, list[dict]]:
             def share(x: float, gap: float = gap) -> float | None:
                 return 100.0 * x / gap if gap > 0 else None
 
+            def level(component: str, cost: float) -> dict:
+                return {"component": component, "cost_usd": cost, "share_of_gap_pct": None, "difference": False}
+
             out[scenario] = [
-                {"component": "schedule baseline", "cost_usd": sched, "share_of_gap_pct": None},
+                level("schedule baseline", sched),
+                level(f"SAC pre-filled ({f0['mix']}, {iterations} it)", pre),
                 {
-                    "component": f"SAC pre-filled ({f0['mix']}, {iterations} it)",
-                    "cost_usd": pre,
-                    "share_of_gap_pct": None,
-                },
-                {
-                    "component": "- buffer bias (pre-filled - empty)",
-                    "cost_usd": emp - pre,
+                    "component": "buffer bias (pre-filled - empty)",
+                    "cost_usd": pre - emp,
                     "share_of_gap_pct": share(pre - emp),
+                    "difference": True,
                 },
-                {"component": f"SAC empty buffer ({iterations} it)", "cost_usd": emp, "share_of_gap_pct": None},
+                level(f"SAC empty buffer ({iterations} it)", emp),
                 {
-                    "component": "- residual (empty - floor)",
-                    "cost_usd": floor - emp,
+                    "component": "residual (empty - floor)",
+                    "cost_usd": emp - floor,
                     "share_of_gap_pct": share(emp - floor),
+                    "difference": True,
                 },
-                {"component": "energy floor (min-action)", "cost_usd": floor, "share_of_gap_pct": None},
+                level("energy floor", floor),
             ]
             break
     return out
@@ -268,9 +310,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
 
         fig, ax = plt.subplots(figsize=(7, 4))
         if scenario in gaps:  # the paper's chain: schedule -> pre-filled -> empty -> floor
-            steps = [
-                (row["component"], row["cost_usd"]) for row in gaps[scenario] if not row["component"].startswith("-")
-            ]
+            steps = [(row["component"], row["cost_usd"]) for row in gaps[scenario] if not row["difference"]]
         else:
             steps = (
                 [("schedule", sched)]
@@ -310,7 +350,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
             ax.scatter(
                 [i] * len(pts),
                 pts,
-                marker="o" if e["effective_gamma"] < 0.95 else "s",
+                marker="o" if (e["effective_gamma"] or 0.0) < 0.95 else "s",
                 facecolors=colour if e["params"].get("observation", "sbsim") == "sbsim" else "none",
                 edgecolors=colour,
                 alpha=0.8,
@@ -336,12 +376,14 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
         ax.set_xlabel("fraction of schedule transitions in the initial buffer / dataset")
         ax.set_ylabel("converged cost ($)")
         ax.set_title(f"{scenario}: cost against schedule share")
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
         paths.append(_save(fig, out / f"{tag}-schedule-fraction.png"))
 
         fig, ax = plt.subplots(figsize=(7, 4))
         for e in es:
-            curves = [r["curve"] for r in rs if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]]
+            mine = [r for r in rs if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]]
+            curves = [r.get("curve", []) for r in mine]
             if curves and curves[0]:
                 its = [c["iteration"] for c in curves[0]]
                 mean = np.mean(
@@ -352,21 +394,26 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
         ax.set_xlabel("iteration (SAC) / update (offline)")
         ax.set_ylabel("evaluation cost ($)")
         ax.set_title(f"{scenario}: learning curves (mean over seeds)")
-        ax.legend(fontsize=6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6)
         paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
     return paths
 
 
-def report(results: str | Path, out: str | Path) -> dict:
+def report(results: str | Path, out: str | Path, extra_records: list[str | Path] = ()) -> dict:
     """Merge, validate and write leaderboard.json, leaderboard.md and the figures into `out`.
 
-    `out` also gets study.json and the merged records, so it can be reported again on its own.
+    `extra_records`: record files from elsewhere (e.g. `sbdata evaluate --out`) merged beside the
+    study's. `out` also gets study.json and the merged records, so it can be reported again on its own.
     """
     results, out = Path(results), Path(out)
     if not (results / "study.json").exists():
         raise ValueError(f"{results} is not a study results directory (no study.json)")
-    study = json.loads((results / "study.json").read_text())
-    records, rejected = load_records(results)
+    for path in extra_records:
+        if not Path(path).is_file():
+            raise ValueError(f"record file {path} does not exist")
+    study = read_json(results / "study.json", "study marker")
+    records, rejected = load_records(results, [Path(p) for p in extra_records])
     entries = merge(records)
     gaps = gap_decomposition(entries)
     board = {
@@ -378,12 +425,12 @@ def report(results: str | Path, out: str | Path) -> dict:
     }
     jsonschema.validate(board, _schema("leaderboard.schema.json"))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "leaderboard.json").write_text(json.dumps(board, indent=2, sort_keys=True) + "\n")
-    (out / "leaderboard.md").write_text(markdown(entries, gaps) + "\n")
+    write_json(out / "leaderboard.json", board)
+    write_text_atomic(out / "leaderboard.md", markdown(entries, gaps) + "\n")
     paths = figures(entries, records, gaps, out / "figures")
     if out.resolve() != results.resolve():
-        (out / "study.json").write_text(json.dumps(study, indent=2) + "\n")
+        write_json(out / "study.json", study, sort_keys=False)
         (out / "records").mkdir(exist_ok=True)
         for r in records:
-            (out / "records" / f"{r['run']['run_id']}.json").write_text(json.dumps(r, indent=2, sort_keys=True) + "\n")
+            write_json(out / "records" / f"{r['run']['run_id']}.json", r)
     return {"entries": len(entries), "records": len(records), "rejected": rejected, "figures": [str(p) for p in paths]}

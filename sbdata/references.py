@@ -1,0 +1,61 @@
+"""The reference days every score is measured against: the floor, the schedule and random actions.
+
+All three run on the scenario's evaluation day (its occupancy seed) with the same env config as the
+policy being scored. The floor is the min-action day; the schedule is the rule-based baseline;
+random is uniform random actions, averaged over `RANDOM_SEEDS` policy seeds.
+
+The normalised score follows D4RL's convention on cost: 0 = random actions, 100 = the floor. Scores
+above 100 beat the floor; below 0, random actions do better.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sbdata.env import EnvConfig
+from sbdata.evaluate import DayTotals, run_episodes
+from sbdata.policies import Bounds, make_policy
+from sbdata.sim.clock import utc_offset_hours
+
+RANDOM_SEEDS = 5  # policy seeds 0..4 of the random reference, one episode each on the evaluation day
+
+
+def rule_policy(name: str, config: EnvConfig, seed: int = 0):
+    """A built-in policy for `config`'s action bounds and clock."""
+    sc = config.resolve()
+    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+    return make_policy(name, bounds, seed=seed, utc_offset_h=utc_offset_hours(sc.start_utc))
+
+
+def mean_day(days: list[DayTotals]) -> dict:
+    """The field-wise mean of several days' totals (a dict like `DayTotals.to_dict()`)."""
+    out = {k: float(np.mean([getattr(d, k) for d in days])) for k in days[0].to_dict() if k not in ("steps", "seed")}
+    return {**out, "steps": days[0].steps, "seed": days[0].seed}
+
+
+def reference_days(config: EnvConfig, seed: int | None = None) -> dict:
+    """{"floor", "schedule", "random"}: each a day's totals (a dict) on occupancy seed `seed`
+    (default: the scenario's evaluation seed); "random" is the mean over `RANDOM_SEEDS` policy seeds."""
+    seed = config.resolve().evaluation_seed if seed is None else seed
+    floor = run_episodes(config, rule_policy("min-action", config), [seed])[0]
+    schedule = run_episodes(config, rule_policy("schedule", config), [seed])[0]
+    random = [run_episodes(config, rule_policy("random", config, seed=s), [seed])[0] for s in range(RANDOM_SEEDS)]
+    return {"floor": floor.to_dict(), "schedule": schedule.to_dict(), "random": mean_day(random)}
+
+
+def normalised_score(cost_usd: float, floor_usd: float, random_usd: float) -> float | None:
+    """100 x (random - cost) / (random - floor): 0 = random actions, 100 = the floor; None if they tie."""
+    span = random_usd - floor_usd
+    return 100.0 * (random_usd - cost_usd) / span if span > 0 else None
+
+
+def scored(day: dict, reference: dict) -> dict:
+    """A day's totals with its gap to the floor (USD, %) and normalised score against `reference`."""
+    floor = reference["floor"]["total_cost_usd"]
+    cost = day["total_cost_usd"]
+    return {
+        **{k: v for k, v in day.items() if k not in ("seed", "steps")},
+        "gap_to_floor_usd": cost - floor,
+        "gap_to_floor_pct": 100.0 * (cost - floor) / floor,
+        "normalised_score": normalised_score(cost, floor, reference["random"]["total_cost_usd"]),
+    }
