@@ -210,6 +210,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
+    ev = commands.add_parser(
+        "evaluate",
+        help="score any agent on a scenario's evaluation day and held-out days, and write its record",
+        description=(
+            "Run POLICY deterministically on the scenario's evaluation day (occupancy seed 17321) and on N held-out "
+            "occupancy seeds, score each day against its floor, schedule and random days, print the cost split, "
+            "comfort and gap to the floor, and write a record (eval/record.schema.json) that `sbdata study report "
+            "--add` merges into a leaderboard. POLICY: a built-in policy name (schedule, min-action, random, sac, "
+            "...), a d3rlpy .d3 file, a stable-baselines3 .zip, a policy folder with a card.json, or module:callable "
+            "(or path/to/file.py:callable) mapping one observation (F,) to one action (2,) in [-1, 1]. .d3 and .zip "
+            "files are pickles: evaluate only files you trust."
+        ),
+        formatter_class=_HelpFormatter,
+    )
+    ev.add_argument("policy", metavar="POLICY")
+    add_env_arguments(ev)
+    ev.add_argument("--observation", choices=("sbsim", "fourier"), default="sbsim", help="observation set")
+    ev.add_argument("--held-out", type=_positive_int, default=10, metavar="N", help="held-out occupancy seeds")
+    ev.add_argument("--name", help="the agent's name in the leaderboard (default: the file or callable name)")
+    ev.add_argument(
+        "--out", metavar="RECORD.json", help="where to write the record (default: runs/evaluate/<run id>.json)"
+    )
+    ev.add_argument("--json", action="store_true", help="print the record as JSON")
     from sbdata.datasets.commands import add_parser as add_datasets_parser
     from sbdata.study.commands import add_parser as add_study_parser
     from sbdata.train.commands import add_parser as add_train_parser
@@ -231,6 +254,8 @@ def config_from_args(args: argparse.Namespace) -> SimulationConfig:
     if args.render_step is not None and args.render is None:
         raise ValueError("--render-step needs --render OUT.png")
     if args.render is not None:
+        if Path(args.render).suffix.lower() != ".png":
+            raise ValueError(f"--render writes a PNG image: give a file name ending in .png, got {args.render!r}")
         parent = Path(args.render).resolve().parent
         if not parent.is_dir():
             raise ValueError(f"cannot write --render {args.render!r}: directory {str(parent)!r} does not exist")
@@ -271,6 +296,8 @@ def describe(config: SimulationConfig) -> list[str]:
         policy += f" (water {config.water_k:g} K, air {config.air_k:g} K)"
     return [
         f"plan:    {plan}",
+        "         uncalibrated: the generator's plan and a uniform initial temperature, not the calibrated "
+        "scenarios (sb1-summer, sb1-winter) that `sbdata floor`, the datasets and the trainers run",
         f"weather: {weather}",
         f"policy:  {policy}; physics {config.physics}; initial {config.initial_temp_k:g} K; "
         f"shuffle seed {config.shuffle_seed}",
@@ -394,6 +421,44 @@ def fit_zone(args: argparse.Namespace) -> int:
     return 0
 
 
+def evaluate(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from sbdata.agents import load_agent
+    from sbdata.env import EnvCore
+    from sbdata.evaluation import evaluate_agent, format_record
+    from sbdata.jsonfiles import write_json
+
+    config = replace(env_config(args), observation=args.observation)
+    n_features = EnvCore(config, batch=1).observation_space.shape[0]
+    if args.out is not None and not Path(args.out).resolve().parent.is_dir():
+        raise ValueError(f"cannot write --out {args.out!r}: its directory does not exist")
+    agent = load_agent(args.policy, config, n_features)
+    if args.name:
+        agent.name = args.name
+    record = evaluate_agent(agent, config, args.held_out)
+    out = Path(args.out) if args.out else Path("runs") / "evaluate" / f"{record['run']['run_id']}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_json(out, record)
+    if args.json:
+        print(json.dumps(record, indent=2))
+    else:
+        print(format_record(record))
+        print(f"record: {out} (merge it with `sbdata study report RESULTS --add {out}`)")
+    return 0
+
+
+def _interrupted(exc: BaseException) -> KeyboardInterrupt | None:
+    """The KeyboardInterrupt behind `exc` (numba kernels report Ctrl-C as a SystemError chained to one)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `sbdata` console script; returns (and exits with) the status."""
     parser = build_parser()
@@ -405,6 +470,8 @@ def main(argv: list[str] | None = None) -> int:
             status = floor(args)
         elif args.command == "fit-zone":
             status = fit_zone(args)
+        elif args.command == "evaluate":
+            status = evaluate(args)
         elif args.command == "datasets":
             from sbdata.datasets.commands import run as run_datasets
 
@@ -423,12 +490,21 @@ def main(argv: list[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         raise SystemExit(1) from None
     except (SimulationError, ValueError, OSError) as exc:
-        print(f"sbdata: error: {exc}", file=sys.stderr)
-        raise SystemExit(EXIT_USAGE) from None
-    except KeyboardInterrupt:
-        print("sbdata: interrupted", file=sys.stderr)
+        if _interrupted(exc) is None:
+            print(f"sbdata: error: {exc}", file=sys.stderr)
+            raise SystemExit(EXIT_USAGE) from None
+        print(f"sbdata: interrupted{_what_was_kept(_interrupted(exc))}", file=sys.stderr)
+        raise SystemExit(130) from None
+    except (KeyboardInterrupt, SystemError) as exc:
+        if _interrupted(exc) is None:
+            raise
+        print(f"sbdata: interrupted{_what_was_kept(_interrupted(exc))}", file=sys.stderr)
         raise SystemExit(130) from None
     return status
+
+
+def _what_was_kept(exc: KeyboardInterrupt) -> str:
+    return f": {exc}" if str(exc) else ""
 
 
 if __name__ == "__main__":

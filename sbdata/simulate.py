@@ -171,6 +171,9 @@ class SimulationResult:
                 "cell_size_m": fp.cell_size_m,
                 "zones": fp.n_zones,
                 "floor_area_m2": fp.floor_area_m2,
+                "calibrated": False,
+                "note": "an uncalibrated building (this plan, a uniform initial temperature): not the calibrated "
+                "scenarios that `sbdata floor`, the datasets and the trainers run",
             },
             "start_utc": iso_utc(self.start_utc),
             "steps": self.n_steps,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -50,8 +51,10 @@ def test_every_kernel_module_is_in_the_cache_digest():
     from sbdata.sim import jit
 
     covered = {p for pattern in jit.KERNEL_SOURCES for p in jit.PACKAGE.glob(pattern)}
-    marks = ("sbdata.sim.jit import", "from sbdata.sim import jit", "numba")
-    with_kernels = {p for p in jit.PACKAGE.rglob("*.py") if any(m in p.read_text() for m in marks)}
+    defines = re.compile(
+        r"^(@(kernel|batch_kernel|inline_kernel)\b|import numba|from numba\b|\s*@?(numba\.)?njit)", re.M
+    )
+    with_kernels = {p for p in jit.PACKAGE.rglob("*.py") if defines.search(p.read_text())}
     assert with_kernels and with_kernels <= covered, sorted(str(p) for p in with_kernels - covered)
 
 

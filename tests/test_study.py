@@ -70,6 +70,17 @@ def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
         (lambda s: s.replace(BC, BC + '\nscenarios = ["sb1-winter"]'), "not one of the study"),
         (lambda s: s.replace(BC, BC + "\nbudget = { epochs = 3 }"), r"#2 budget: unknown key"),
         (lambda s: s.replace(BC, BC + "\nbudget = { iterations = -1 }"), "iterations must be"),
+        (
+            lambda s: s.replace("calibrated = false", "calibrated = false\nbogus = 1"),
+            r"environment keywords \['bogus'\]",
+        ),
+        (lambda s: s.replace(BC, BC + '\nenv_discount = "couple"'), "env_discount must be 'coupled' or 'ignore'"),
+        (lambda s: s.replace(BC, BC + '\ngamma = "high"'), "gamma must be a number"),
+        (lambda s: s.replace('"schedule:288", "empty"', '"nonexistent:10", "empty"'), "no dataset 'nonexistent'"),
+        (lambda s: s.replace('"schedule:288", "empty"', '"schedule:abc"'), "malformed mix item"),
+        (lambda s: s.replace('scenarios = ["sb1-summer"]', "scenarios = []"), "scenarios must be a non-empty list"),
+        (lambda s: "methods = []\n" + s[: s.index("[[methods]]")], "methods must be a non-empty list"),
+        (lambda s: s.replace("[budget]", "[budget]\nstop_when_converged = 1"), "must be true or false"),
     ],
 )
 def test_bad_specs_are_rejected_naming_the_key(tmp_path, edit, message):
@@ -106,7 +117,10 @@ def test_methods_narrow_scenarios_and_override_the_budget(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix"])
-def test_shipped_specs_parse(name):
+def test_shipped_specs_parse(name, monkeypatch):
+    from sbdata.datasets.recipes import REPO_CATALOGUE
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))  # the specs name the real catalogue's datasets
     spec = read_spec(EVAL / f"{name}.toml")
     assert spec.runs() and len(spec.seeds) >= 2
 
@@ -115,7 +129,7 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     spec = write(tmp_path, TINY_SPEC)
     out = tmp_path / "results"
     result = run_study(spec, out, workers=2, progress=False)
-    assert result == {"runs": 6, "skipped": 0, "done": 6, "failed": []}
+    assert result == {"runs": 6, "skipped": 0, "done": 6, "failed": {}}
     records = sorted((out / "records").glob("*.json"))
     assert len(records) == 6
     assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
@@ -135,15 +149,20 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert {e["mix"] for e in sac} == {"schedule:288", "empty"}
     assert all(e["seeds"] == [0, 1] and e["total_cost_usd"]["n"] == 2 for e in sac)
     assert all(e["effective_gamma"] == pytest.approx(0.891) for e in sac)
-    assert {e["method"] for e in board["entries"]} >= {"schedule", "min-action (floor)", "bc"}
+    assert {e["method"] for e in board["entries"]} >= {"schedule", "min-action (floor)", "random", "bc"}
+    assert all(e["converged_seeds"] == 0 for e in sac), "two iterations cannot meet the convergence criterion"
+    assert "| 0/2 |" in (tmp_path / "board" / "leaderboard.md").read_text()
     assert len(summary["figures"]) == 5 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
     assert "| sb1-summer | sac |" in (tmp_path / "board" / "leaderboard.md").read_text()
     # Table 2: schedule -> pre-filled -> empty -> floor, the two differences adding up to the whole gap.
     rows = {r["component"].split(" (")[0]: r for r in board["gap_decomposition"]["sb1-summer"]}
     pre, empty = (next(e for e in sac if e["mix"] == m)["total_cost_usd"]["mean"] for m in ("schedule:288", "empty"))
+    floor = sac[0]["floor_usd"]
     assert rows["SAC pre-filled"]["cost_usd"] == pre and rows["SAC empty buffer"]["cost_usd"] == empty
-    bias, residual = rows["- buffer bias"], rows["- residual"]
-    assert bias["cost_usd"] + residual["cost_usd"] == pytest.approx(sac[0]["floor_usd"] - pre)
+    bias, residual = rows["buffer bias"], rows["residual"]
+    assert bias["difference"] and residual["difference"] and not rows["SAC empty buffer"]["difference"]
+    assert bias["cost_usd"] == pytest.approx(pre - empty) and residual["cost_usd"] == pytest.approx(empty - floor)
+    assert bias["cost_usd"] + residual["cost_usd"] == pytest.approx(pre - sac[0]["floor_usd"])
     if pre > sac[0]["floor_usd"]:
         assert bias["share_of_gap_pct"] + residual["share_of_gap_pct"] == pytest.approx(100.0)
     assert "Gap decomposition, sb1-summer" in (tmp_path / "board" / "leaderboard.md").read_text()

@@ -91,6 +91,10 @@ def validate_plan(plan: np.ndarray) -> np.ndarray:
     plan = np.asarray(plan)
     if plan.ndim != 2:
         raise FloorPlanError(f"a floor plan must be a 2-D array, got shape {plan.shape}")
+    if min(plan.shape) < 3:
+        raise FloorPlanError(
+            f"a floor plan of shape {plan.shape} is too small: it needs at least 3 x 3 cells (a room inside walls)"
+        )
     if plan.dtype.kind not in "iub":
         if plan.dtype.kind == "f" and np.all(np.isfinite(plan)) and np.all(plan == np.round(plan)):
             plan = plan.astype(np.int64)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,6 +12,12 @@ import pandas as pd
 
 from sbdata.sim.clock import iso_utc, local_fields
 from sbdata.sim.errors import WeatherError
+
+CELSIUS_SUSPECT_MAX_F = 50.0  # a whole file below 10 °C is more often a °C column than a cold record
+
+
+class WeatherUnitWarning(UserWarning):
+    """A weather file whose TempF column looks like degrees Celsius."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +38,10 @@ class ReplayWeather:
         path = Path(path)
         if not path.is_file():
             raise WeatherError(f"weather file {str(path)!r} does not exist")
-        frame = pd.read_csv(path)
+        try:
+            frame = pd.read_csv(path)
+        except (ValueError, OSError, UnicodeDecodeError) as exc:
+            raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
         missing = {"Time", "TempF"} - set(frame.columns)
         if missing:
             raise WeatherError(
@@ -43,6 +53,8 @@ class ReplayWeather:
         except (ValueError, TypeError) as exc:
             raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
         temp_f = pd.to_numeric(frame["TempF"], errors="coerce").to_numpy(np.float64)
+        if len(temp_f) < 2:
+            raise WeatherError(f"weather file {str(path)!r} has {len(temp_f)} data rows; it needs at least 2")
         if not np.all(np.isfinite(temp_f)):
             row = int(np.flatnonzero(~np.isfinite(temp_f))[0])
             raise WeatherError(f"weather file {str(path)!r}: TempF is not a number in data row {row}")
@@ -51,6 +63,14 @@ class ReplayWeather:
         times, temp_f = times[order], temp_f[order]
         if np.any(np.diff(times) == 0):
             raise WeatherError(f"weather file {str(path)!r} repeats a timestamp")
+        if temp_f.max() < CELSIUS_SUSPECT_MAX_F:
+            warnings.warn(
+                f"weather file {str(path)!r}: every TempF value is below {CELSIUS_SUSPECT_MAX_F:g} °F "
+                f"({temp_f.min():.1f} to {temp_f.max():.1f}, i.e. {(temp_f.min() - 32) / 1.8:.1f} to "
+                f"{(temp_f.max() - 32) / 1.8:.1f} °C): if the column holds °C, convert it to °F",
+                WeatherUnitWarning,
+                stacklevel=2,
+            )
         return cls(times, (temp_f - 32.0) * 5.0 / 9.0 + 273.15, str(path), max_gap_s)
 
     def temperature(self, t_utc: np.ndarray) -> np.ndarray:

@@ -14,12 +14,20 @@ def add_parser(commands) -> None:
     run.add_argument("spec", help="study spec, e.g. eval/smoke.toml")
     run.add_argument("--out", help="results directory (default: runs/study-<name>)")
     run.add_argument("--workers", type=int, default=2, help="parallel worker processes (one torch thread each)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("local", "ray"), default="local")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: start a local one)")
     run.add_argument("--report", metavar="DIR", help="also write the leaderboard and figures to DIR when done")
     rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
     rep.add_argument("results")
-    rep.add_argument("--out", default="eval", help="where leaderboard.json, leaderboard.md and figures/ go")
+    rep.add_argument("--out", required=True, help="where leaderboard.json, leaderboard.md and figures/ go")
+    rep.add_argument(
+        "--add",
+        action="append",
+        default=[],
+        metavar="RECORD.json",
+        help="a record from elsewhere (e.g. `sbdata evaluate`) to merge beside the study's; repeatable",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,14 +37,23 @@ def run(args: argparse.Namespace) -> int:
 
     if args.study_command == "run":
         out = Path(args.out) if args.out else Path("runs") / f"study-{read_spec(args.spec).name}"
-        result = run_study(args.spec, out, workers=args.workers, backend=args.backend, ray_address=args.ray_address)
+        result = run_study(
+            args.spec,
+            out,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            progress=not args.quiet,
+        )
         print(json.dumps(result, indent=2))
+        for run_id, error in result["failed"].items():
+            print(f"run {run_id} failed twice: {error} (traceback in {out / 'records' / (run_id + '.failed.json')})")
         if args.report:
             summary = report(out, args.report)
             print((Path(args.report) / "leaderboard.md").read_text())
             print(f"figures: {', '.join(summary['figures'])}")
         return 1 if result["failed"] else 0
-    summary = report(args.results, args.out)
+    summary = report(args.results, args.out, args.add)
     print((Path(args.out) / "leaderboard.md").read_text())
     if summary["rejected"]:
         print("rejected records:\n  " + "\n  ".join(summary["rejected"]))

@@ -4,61 +4,31 @@ A results directory holds `study.json` (the spec's name and sha256), a copy of t
 (each trainer's run directory) and `records/<id>.json` (one JSON record per finished run). Rerunning
 skips finished runs and resumes unfinished ones from their checkpoints; a run that fails is retried
 once, then reported in `records/<id>.failed.json`. A directory made by another spec is refused.
+
+The spec is checked completely (every run's trainer settings, env keywords and mix) before anything
+is written. The progress bar moves as each run finishes. Ctrl-C stops at once: queued runs are
+dropped, running ones are stopped (they keep their last checkpoint), finished records stay.
 """
 
 from __future__ import annotations
 
-import json
-import shutil
 import sys
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
 
 from tqdm import tqdm
 
 import sbdata
-from sbdata.study.spec import ENV_AXES, RunSpec, StudySpec, StudySpecError, read_spec
+from sbdata.jsonfiles import read_json, read_jsonl, write_json
+from sbdata.study.spec import RunSpec, StudySpec, StudySpecError, read_spec
 
 RETRIES = 1
 
 
-def _config(run: RunSpec):
-    from sbdata.train.offline import OfflineTrainConfig
-    from sbdata.train.online import SACTrainConfig
-
-    env = dict(run.env)
-    params = dict(run.params)
-    for key in ENV_AXES:
-        if key in params:
-            env[key] = params.pop(key)
-    b = run.budget
-    if run.algorithm == "sac":
-        return SACTrainConfig(
-            scenario=run.scenario,
-            env=env,
-            seed=run.seed,
-            iterations=b["iterations"],
-            updates_per_iteration=b["updates_per_iteration"],
-            eval_every=b["eval_every"],
-            batch_size=b["batch_size"],
-            checkpoint_every=max(1, min(10, b["iterations"])),
-            **params,
-        )
-    total = params.pop("total", 50_000)
-    return OfflineTrainConfig(
-        algorithm=run.algorithm,
-        scenario=run.scenario,
-        env=env,
-        seed=run.seed,
-        updates=b["offline_updates"],
-        eval_every=b["offline_eval_every"],
-        batch_size=b["batch_size"],
-        total_transitions=total,
-        **params,
-    )
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a study; the message says what finished and how to resume."""
 
 
 def dataset_checksums(summary: dict) -> dict:
@@ -83,7 +53,7 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
 
     run = RunSpec(**{k: v for k, v in run_dict.items() if k != "run_id"})
     out = Path(out_dir)
-    cfg = _config(run)
+    cfg = run.train_config()
     clock = time.perf_counter()
     run_dir = out / "runs" / run.run_id
     summary = train_sac(cfg, run_dir) if run.algorithm == "sac" else train_offline(cfg, run_dir)
@@ -94,17 +64,14 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
         "summary": summary,
         "curve": [
             {"iteration": m["iteration"], "total_cost_usd": m["eval"]["total_cost_usd"]}
-            for m in (json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines() if x.strip())
+            for m in read_jsonl(run_dir / "metrics.jsonl", "training metrics")
             if "eval" in m
         ],
         "datasets": dataset_checksums(summary),
         "wall_time_s": time.perf_counter() - clock,
         "sbdata_version": sbdata.__version__,
     }
-    path = out / "records" / f"{run.run_id}.json"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
-    tmp.replace(path)
+    write_json(out / "records" / f"{run.run_id}.json", record)
     return record
 
 
@@ -124,30 +91,35 @@ def _guarded(run_dict: dict, out_dir: str) -> dict:
         }
 
 
-def prepare(spec_path: str | Path, out_dir: str | Path) -> tuple[StudySpec, Path]:
-    """Check the spec and the results directory (refusing one made by another spec)."""
+def _guarded_pair(args: tuple[dict, str]) -> dict:
+    return _guarded(*args)
+
+
+def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
+    """Check the spec and the results directory (refusing one made by another spec), then set it up."""
     spec = read_spec(spec_path)
     out = Path(out_dir)
     marker = out / "study.json"
     if marker.exists():
-        old = json.loads(marker.read_text())
+        old = read_json(marker, "study marker")
         if old.get("spec_sha256") != spec.sha256:
             raise StudySpecError(
                 f"results directory {out} holds study {old.get('name')!r} from another spec "
-                f"(sha256 {old.get('spec_sha256', '?')[:12]}…); use a new directory"
+                f"(sha256 {str(old.get('spec_sha256', '?'))[:12]}…); use a new directory"
             )
-    else:
+    ensure_datasets(spec, progress=progress)
+    warm_up(spec, progress=progress)
+    if not marker.exists():
         (out / "records").mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(spec_path, out / "spec.toml")
-        marker.write_text(json.dumps({"name": spec.name, "spec_sha256": spec.sha256}, indent=2) + "\n")
+        (out / "spec.toml").write_bytes(Path(spec_path).read_bytes())
+        write_json(marker, {"name": spec.name, "spec_sha256": spec.sha256}, sort_keys=False)
     (out / "records").mkdir(parents=True, exist_ok=True)
-    ensure_datasets(spec)
     return spec, out
 
 
-def ensure_datasets(spec: StudySpec) -> list[str]:
+def ensure_datasets(spec: StudySpec, progress: bool = False) -> list[str]:
     """Generate (from their recipes) the datasets the runs draw from that are not installed yet."""
-    from sbdata.datasets import dataset_dir, generate, get_recipe
+    from sbdata.datasets import ensure_installed
     from sbdata.train.buffers import parse_mix
 
     needed = set()
@@ -155,12 +127,22 @@ def ensure_datasets(spec: StudySpec) -> list[str]:
         mix = run.params.get("buffer", run.params.get("dataset"))
         if mix:
             needed |= {s.dataset_id for s in parse_mix(mix, run.scenario, run.params.get("total", 50_000))}
-    made = []
-    for dataset_id in sorted(needed):
-        if not (dataset_dir(dataset_id) / "data" / "metadata.json").exists():
-            generate(get_recipe(dataset_id))
-            made.append(dataset_id)
-    return made
+    return ensure_installed(sorted(needed), progress=progress)
+
+
+def warm_up(spec: StudySpec, progress: bool = False) -> None:
+    """Step each scenario's env once here, so the kernels compile (or load from the cache) once, not in
+    every worker at the same time."""
+    from sbdata.env import SB1VectorEnv
+    from sbdata.sim.jit import kernel_cache_dir
+
+    folder = kernel_cache_dir()
+    if progress and (folder is None or not any(folder.glob("*.nbi"))):
+        print("compiling the simulator's kernels (first use on this machine, about 30 s)...", file=sys.stderr)
+    for scenario in sorted({r.scenario for r in spec.runs()}):
+        env = SB1VectorEnv(num_envs=1, scenario=scenario, **spec.env)
+        env.reset(seed=0)
+        env.step(env.action_space.sample() * 0.0)
 
 
 def run_study(
@@ -171,59 +153,96 @@ def run_study(
     ray_address: str | None = None,
     progress: bool = True,
 ) -> dict:
-    """Run every unfinished run of the spec; returns counts of done, skipped and failed runs."""
-    spec, out = prepare(spec_path, out_dir)
+    """Run every unfinished run of the spec; returns counts of done, skipped and failed runs (with reasons)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
+    if backend not in ("local", "ray"):
+        raise StudySpecError(f"unknown backend {backend!r}: choose local or ray")
+    spec, out = prepare(spec_path, out_dir, progress=progress)
     runs = spec.runs()
     pending = [r for r in runs if not (out / "records" / f"{r.run_id}.json").exists()]
     failed: dict[str, dict] = {}
     attempts = {r.run_id: 0 for r in pending}
+    bar = tqdm(
+        total=len(runs), initial=len(runs) - len(pending), disable=not progress, file=sys.stderr, unit="run",
+        desc=spec.name,
+    )  # fmt: skip
     todo = list(pending)
-    bar = tqdm(total=len(pending), disable=not progress, file=sys.stderr, unit="run", desc=spec.name)
-    while todo:
-        results = _execute(todo, out, workers, backend, ray_address)
-        todo = []
-        for run, result in results:
-            attempts[run.run_id] += 1
-            if result["status"] == "ok":
-                bar.update(1)
-                (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
-                failed.pop(run.run_id, None)
-            elif attempts[run.run_id] <= RETRIES:
-                todo.append(run)
-            else:
-                failed[run.run_id] = result
-                (out / "records" / f"{run.run_id}.failed.json").write_text(json.dumps(result, indent=2) + "\n")
-                bar.update(1)
-    bar.close()
+    try:
+        while todo:
+            retry = []
+            for run, result in _execute(todo, out, workers, backend, ray_address):
+                attempts[run.run_id] += 1
+                if result["status"] == "ok":
+                    (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
+                    failed.pop(run.run_id, None)
+                    bar.update(1)
+                elif attempts[run.run_id] <= RETRIES:
+                    retry.append(run)
+                else:
+                    failed[run.run_id] = result
+                    write_json(out / "records" / f"{run.run_id}.failed.json", result)
+                    bar.update(1)
+            todo = retry
+    except KeyboardInterrupt:
+        done = sum((out / "records" / f"{r.run_id}.json").exists() for r in runs)
+        raise StudyInterrupted(
+            f"stopped with {done} of {len(runs)} runs finished (their records are in {out / 'records'}); "
+            f"rerun the same command to resume: finished runs are skipped, stopped ones resume from their checkpoints"
+        ) from None
+    finally:
+        bar.close()
     return {
         "runs": len(runs),
         "skipped": len(runs) - len(pending),
         "done": len(pending) - len(failed),
-        "failed": sorted(failed),
+        "failed": {run_id: failed[run_id]["error"] for run_id in sorted(failed)},
     }
 
 
 def _execute(runs: list[RunSpec], out: Path, workers: int, backend: str, ray_address: str | None):
+    """(run, result) pairs, yielded as each run finishes."""
     args = [(r.to_dict(), str(out)) for r in runs]
-    if backend == "local":
-        if workers == 1:
-            return [(r, _guarded(*a)) for r, a in zip(runs, args, strict=True)]
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(_guarded, *a): r for r, a in zip(runs, args, strict=True)}
-            return [(futures[f], f.result()) for f in as_completed(futures)]
     if backend == "ray":
-        try:
-            import ray
-        except ImportError as exc:
-            raise StudySpecError("--backend ray needs Ray: pip install 'sbdata[ray]'") from exc
-        started = not ray.is_initialized()
+        yield from _execute_ray(runs, args, workers, ray_address)
+        return
+    if workers == 1 or len(runs) == 1:
+        for r, a in zip(runs, args, strict=True):
+            yield r, _guarded(*a)
+        return
+    by_id = {r.run_id: r for r in runs}
+    pool = get_context("spawn").Pool(processes=min(workers, len(runs)), maxtasksperchild=1)
+    try:
+        for result in pool.imap_unordered(_guarded_pair, args):
+            yield by_id[result["run"]["run_id"]], result
+        pool.close()
+    except BaseException:
+        pool.terminate()  # Ctrl-C or an error here: stop the workers now, not after their runs
+        raise
+    finally:
+        pool.join()
+
+
+def _execute_ray(runs: list[RunSpec], args: list[tuple], workers: int, ray_address: str | None):
+    try:
+        import ray
+    except ImportError as exc:
+        raise StudySpecError("--backend ray needs Ray: pip install 'sbdata[ray]'") from exc
+    started = not ray.is_initialized()
+    refs: dict = {}
+    if started:
+        ray.init(address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False)
+    try:
+        remote = ray.remote(num_cpus=1)(_guarded)
+        refs.update({remote.remote(*a): r for a, r in zip(args, runs, strict=True)})
+        waiting = list(refs)
+        while waiting:
+            ready, waiting = ray.wait(waiting, num_returns=1)
+            yield refs[ready[0]], ray.get(ready[0])
+    except BaseException:
+        for ref in refs:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
         if started:
-            ray.init(address=ray_address, num_cpus=None if ray_address else workers, include_dashboard=False)
-        try:
-            remote = ray.remote(num_cpus=1)(_guarded)
-            refs = [remote.remote(*a) for a in args]
-            return list(zip(runs, ray.get(refs), strict=True))
-        finally:
-            if started:
-                ray.shutdown()
-    raise StudySpecError(f"unknown backend {backend!r}: choose local or ray")
+            ray.shutdown()

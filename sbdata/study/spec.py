@@ -48,6 +48,7 @@ from sbdata.train.offline import ALGORITHMS
 
 TOP_KEYS = {"name", "description", "scenarios", "seeds", "env", "budget", "methods"}
 BUDGET_KEYS = {
+    "stop_when_converged",
     "iterations",
     "updates_per_iteration",
     "eval_every",
@@ -65,6 +66,7 @@ DEFAULT_BUDGET = {
     "offline_updates": 10_000,
     "offline_eval_every": 1_000,
     "batch_size": 256,
+    "stop_when_converged": False,
 }
 
 
@@ -90,6 +92,56 @@ class RunSpec:
             [self.method, self.algorithm, self.scenario, self.seed, self.params, self.env, self.budget], sort_keys=True
         )
         return f"{self.method}-{self.scenario}-s{self.seed}-{hashlib.sha256(text.encode()).hexdigest()[:10]}"
+
+    def train_config(self):
+        """The trainer config of this run (`SACTrainConfig` or `OfflineTrainConfig`)."""
+        from sbdata.train.offline import OfflineTrainConfig
+        from sbdata.train.online import SACTrainConfig
+
+        env = dict(self.env)
+        params = dict(self.params)
+        for key in ENV_AXES:
+            if key in params:
+                env[key] = params.pop(key)
+        b = self.budget
+        if self.algorithm == "sac":
+            return SACTrainConfig(
+                scenario=self.scenario,
+                env=env,
+                seed=self.seed,
+                iterations=b["iterations"],
+                updates_per_iteration=b["updates_per_iteration"],
+                eval_every=b["eval_every"],
+                batch_size=b["batch_size"],
+                checkpoint_every=max(1, min(10, b["iterations"])),
+                stop_when_converged=b["stop_when_converged"],
+                **params,
+            )
+        total = params.pop("total", 50_000)
+        return OfflineTrainConfig(
+            algorithm=self.algorithm,
+            scenario=self.scenario,
+            env=env,
+            seed=self.seed,
+            updates=b["offline_updates"],
+            eval_every=b["offline_eval_every"],
+            batch_size=b["batch_size"],
+            total_transitions=total,
+            stop_when_converged=b["stop_when_converged"],
+            **params,
+        )
+
+    def check(self) -> None:
+        """Everything a worker would reject, found now: trainer settings, env keywords and the mix."""
+        from sbdata.train.buffers import check_capacity, parse_mix
+        from sbdata.train.common import eval_config
+
+        cfg = self.train_config()
+        eval_config(cfg.scenario, cfg.env).resolve()
+        if self.algorithm == "sac":
+            check_capacity(parse_mix(cfg.buffer, cfg.scenario), cfg.buffer_capacity)
+        else:
+            parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
 
     def to_dict(self) -> dict:
         return {
@@ -153,7 +205,10 @@ def _check_budget(where: str, budget) -> dict:
         raise StudySpecError(f"{where}: must be a table of {sorted(BUDGET_KEYS)}, got {budget!r}")
     _check_keys(where, set(budget), BUDGET_KEYS)
     for k, v in budget.items():
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        if k == "stop_when_converged":
+            if not isinstance(v, bool):
+                raise StudySpecError(f"{where}: stop_when_converged must be true or false, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise StudySpecError(f"{where}: {k} must be a whole number >= 1, got {v!r}")
     return budget
 
@@ -171,6 +226,11 @@ def read_spec(path: str | Path) -> StudySpec:
     for key in ("name", "scenarios", "seeds", "methods"):
         if key not in raw:
             raise StudySpecError(f"{where}: missing key {key!r}")
+    for key in ("scenarios", "methods"):
+        if not isinstance(raw[key], list) or not raw[key]:
+            raise StudySpecError(f"{where}: {key} must be a non-empty list, got {raw[key]!r}")
+    if not isinstance(raw.get("env", {}), dict):
+        raise StudySpecError(f"{where}: [env] must be a table of environment keywords")
     for sc in raw["scenarios"]:
         if sc not in SCENARIOS:
             raise StudySpecError(f"{where}: unknown scenario {sc!r}; known are {sorted(SCENARIOS)}")
@@ -201,7 +261,7 @@ def read_spec(path: str | Path) -> StudySpec:
                 raise StudySpecError(f"{mwhere}: offline method {algo!r} needs a dataset mix")
         else:
             raise StudySpecError(f"{mwhere}: unknown algorithm {algo!r}; choose sac or one of {', '.join(ALGORITHMS)}")
-    return StudySpec(
+    spec = StudySpec(
         name=str(raw["name"]),
         description=str(raw.get("description", "")),
         scenarios=list(raw["scenarios"]),
@@ -211,3 +271,9 @@ def read_spec(path: str | Path) -> StudySpec:
         methods=list(raw["methods"]),
         sha256=hashlib.sha256(raw_bytes).hexdigest(),
     )
+    for run in spec.runs():
+        try:
+            run.check()
+        except (TypeError, ValueError) as exc:
+            raise StudySpecError(f"{where}: method {run.method!r} on {run.scenario} ({run.params}): {exc}") from exc
+    return spec

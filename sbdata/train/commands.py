@@ -13,6 +13,12 @@ def _env_keywords(args: argparse.Namespace) -> dict:
     env = {}
     if args.fidelity != "zone":
         env["fidelity"] = args.fidelity
+    if args.physics is not None:
+        env["physics"] = args.physics
+    if args.uncalibrated:
+        env["calibrated"] = False
+    if args.plan_scale is not None:
+        env["plan_scale"] = args.plan_scale
     if args.observation != "sbsim":
         env["observation"] = args.observation
     if args.reward_weights:
@@ -25,13 +31,14 @@ def _env_keywords(args: argparse.Namespace) -> dict:
 
 
 def add_parser(commands) -> None:
+    from sbdata.cli import add_env_arguments
+
     tr = commands.add_parser("train", help="train SAC online from a buffer mix, or CQL/IQL/TD3+BC/BC offline")
     sub = tr.add_subparsers(dest="algorithm", metavar="ALGORITHM", required=True)
     for name in ("sac", *ALGORITHMS):
         p = sub.add_parser(name, help=f"train {name.upper()}", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         p.add_argument("--run-dir", required=True, help="run directory (config, metrics.jsonl, checkpoints, summary)")
-        p.add_argument("--scenario", default="sb1-summer")
-        p.add_argument("--fidelity", default="zone", choices=("zone", "grid"))
+        add_env_arguments(p)
         p.add_argument("--observation", default="sbsim", choices=("sbsim", "fourier"))
         p.add_argument("--reward-weights", nargs=3, metavar=("W_P", "W_E", "W_C"), help="productivity, cost, carbon")
         p.add_argument(
@@ -42,6 +49,11 @@ def add_parser(commands) -> None:
         )
         p.add_argument("--water-bounds", nargs=2, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K")
         p.add_argument("--gamma", type=float, default=0.99)
+        p.add_argument(
+            "--stop-when-converged",
+            action="store_true",
+            help="stop before the budget once the last 5 evaluations are within 0.2%% and not falling",
+        )
         p.add_argument(
             "--env-discount", choices=("coupled", "ignore"), default="coupled" if name == "sac" else "ignore"
         )
@@ -68,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
     env = _env_keywords(args)
     common = dict(
         scenario=args.scenario,
+        stop_when_converged=args.stop_when_converged,
         env=env,
         gamma=args.gamma,
         env_discount=args.env_discount,

@@ -3,27 +3,33 @@
 from __future__ import annotations
 
 import json
-import logging
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from sbdata import references
 from sbdata.env import ENV_DISCOUNT, EnvConfig, make_config
 from sbdata.evaluate import DayTotals, run_episodes
-from sbdata.policies import make_policy
+from sbdata.jsonfiles import read_json, read_jsonl, write_json, write_text_atomic
 
 
 class TrainingError(ValueError):
     """A bad training config, run directory or checkpoint; the message names it."""
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during training; the message says what was kept and how to resume."""
+
+
 def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
     """The checks every trainer config shares: the discount coupling, gamma, and counts >= 1."""
     if cfg.env_discount not in ("coupled", "ignore"):
         raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {cfg.env_discount!r}")
-    if not 0.0 < cfg.gamma <= 1.0:
-        raise TrainingError(f"gamma must be in (0, 1], got {cfg.gamma}")
+    if isinstance(cfg.gamma, bool) or not isinstance(cfg.gamma, int | float) or not 0.0 < cfg.gamma <= 1.0:
+        raise TrainingError(f"gamma must be a number in (0, 1], got {cfg.gamma!r}")
+    if not isinstance(cfg.env, dict):
+        raise TrainingError(f"env must be a table of environment keywords, got {cfg.env!r}")
     for name in whole_numbers:
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -33,14 +39,6 @@ def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
 def effective_gamma(gamma: float, env_discount: str) -> float:
     """The discount in the TD target: gamma x the env's 0.9 when coupled (sbsim + TF-Agents), else gamma."""
     return gamma * (ENV_DISCOUNT if env_discount == "coupled" else 1.0)
-
-
-def quiet_d3rlpy() -> None:
-    """Import d3rlpy with its per-buffer INFO logging muted."""
-    import d3rlpy  # noqa: F401
-    import structlog
-
-    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
 
 
 def set_threads(n: int) -> None:
@@ -59,53 +57,53 @@ def evaluate_actor(config: EnvConfig, act, seed: int) -> DayTotals:
 
 
 def reference_days(run: RunDir, config: EnvConfig, seed: int) -> dict:
-    """The scenario's floor (min-action) and schedule days on the evaluation seed, measured once per run
-    directory (`reference.json`)."""
+    """The scenario's reference days (floor, schedule, random; `sbdata.references`) on the evaluation
+    seed, measured once per run directory (`reference.json`)."""
     path = run.path / "reference.json"
     if path.exists():
-        return json.loads(path.read_text())
-    from sbdata.floor import utc_offset_hours
-    from sbdata.policies import Bounds
-
-    sc = config.resolve()
-    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
-    floor = run_episodes(config, make_policy("min-action", bounds), [seed])[0]
-    sched = run_episodes(config, make_policy("schedule", bounds, utc_offset_h=utc_offset_hours(sc.start_utc)), [seed])[
-        0
-    ]
-    reference = {"floor": floor.to_dict(), "schedule": sched.to_dict()}
-    path.write_text(json.dumps(reference, indent=2) + "\n")
+        reference = read_json(path, "reference days")
+        if {"floor", "schedule", "random"} <= set(reference):
+            return reference
+    reference = references.reference_days(config, seed)
+    write_json(path, reference)
     return reference
 
 
 def eval_record(day: DayTotals, reference: dict) -> dict:
-    """An evaluation's metrics with the gap to the floor and the normalised score (0 schedule, 100 floor)."""
-    floor = reference["floor"]["total_cost_usd"]
-    sched = reference["schedule"]["total_cost_usd"]
-    span = sched - floor
-    return {
-        **{k: v for k, v in day.to_dict().items() if k not in ("seed", "steps")},
-        "gap_to_floor_usd": day.total_cost_usd - floor,
-        "gap_to_floor_pct": 100.0 * (day.total_cost_usd - floor) / floor,
-        "normalised_score": 100.0 * (sched - day.total_cost_usd) / span if span else float("nan"),
-    }
+    """An evaluation's metrics with the gap to the floor and the normalised score (0 random, 100 floor)."""
+    return references.scored(day.to_dict(), reference)
 
 
 class RunDir:
-    """A run directory: config.json, metrics.jsonl, checkpoint/, summary.json."""
+    """A run directory: config.json, reference.json, metrics.jsonl, checkpoint/, final.d3, summary.json.
+
+    A directory holding another config is refused, unless nothing of that run was trained yet
+    (no checkpoint, no metric line past iteration 0): then the new config replaces it.
+    """
 
     def __init__(self, path: str | Path, config: dict) -> None:
         self.path = Path(path)
-        self.config = config
-        self.path.mkdir(parents=True, exist_ok=True)
+        self.config = json.loads(json.dumps(config))
         saved = self.path / "config.json"
         if saved.exists():
-            old = json.loads(saved.read_text())
-            if old != json.loads(json.dumps(config)):
-                diff = sorted(k for k in set(old) | set(config) if old.get(k) != json.loads(json.dumps(config)).get(k))
-                raise TrainingError(f"run directory {self.path} holds a run with another config (differs in {diff})")
+            old = read_json(saved, "run config")
+            if old != self.config:
+                if self.started():
+                    diff = sorted(k for k in set(old) | set(self.config) if old.get(k) != self.config.get(k))
+                    raise TrainingError(
+                        f"run directory {self.path} holds a run with another config (differs in {diff}); "
+                        "use a new --run-dir, or delete it to start over"
+                    )
+                for name in ("metrics.jsonl", "reference.json", "summary.json"):
+                    (self.path / name).unlink(missing_ok=True)
+                write_json(saved, self.config)
         else:
-            saved.write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
+            self.path.mkdir(parents=True, exist_ok=True)
+            write_json(saved, self.config)
+
+    def started(self) -> bool:
+        """Whether any training of this directory's run has happened (a checkpoint or a logged iteration)."""
+        return self.checkpoint.exists() or any(m.get("iteration", 0) > 0 for m in self.metrics())
 
     @property
     def metrics_path(self) -> Path:
@@ -118,23 +116,48 @@ class RunDir:
     def metrics(self) -> list[dict]:
         if not self.metrics_path.exists():
             return []
-        return [json.loads(line) for line in self.metrics_path.read_text().splitlines() if line.strip()]
+        return read_jsonl(self.metrics_path, "training metrics")
 
     def keep_metrics(self, upto_iteration: int) -> None:
         """Drop metric lines after `upto_iteration` (those of iterations a resume redoes)."""
         kept = [m for m in self.metrics() if m["iteration"] <= upto_iteration]
-        self.metrics_path.write_text("".join(json.dumps(m, sort_keys=True) + "\n" for m in kept))
+        write_text_atomic(self.metrics_path, "".join(json.dumps(m, sort_keys=True) + "\n" for m in kept))
 
     def log(self, record: dict) -> None:
         with self.metrics_path.open("a") as f:
             f.write(json.dumps(record, sort_keys=True) + "\n")
 
     def write_summary(self, summary: dict) -> None:
-        (self.path / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        write_json(self.path / "summary.json", summary)
+
+
+CONVERGENCE_K = 5  # evaluations in the convergence window
+CONVERGENCE_BAND_PCT = 0.2  # their max - min, % of their mean
+CONVERGENCE_CRITERION = (
+    f"the last {CONVERGENCE_K} evaluations lie within {CONVERGENCE_BAND_PCT}% of their mean (max - min) and "
+    "their least-squares slope is not downward by more than a tenth of that band per evaluation"
+)
+
+
+def convergence(evals: list[dict], k: int = CONVERGENCE_K, band_pct: float = CONVERGENCE_BAND_PCT) -> dict:
+    """Whether the evaluation costs have converged (`CONVERGENCE_CRITERION`), with the figures it used."""
+    costs = np.array([e["total_cost_usd"] for e in evals[-k:]], np.float64)
+    if len(costs) < k:
+        return {"converged": False, "criterion": CONVERGENCE_CRITERION, "evaluations": len(costs)}
+    mean = float(costs.mean())
+    spread_pct = 100.0 * float(costs.max() - costs.min()) / mean
+    slope_pct = 100.0 * float(np.polyfit(np.arange(k), costs, 1)[0]) / mean
+    return {
+        "converged": bool(spread_pct <= band_pct and slope_pct >= -band_pct / 10.0),
+        "criterion": CONVERGENCE_CRITERION,
+        "evaluations": len(costs),
+        "spread_pct": spread_pct,
+        "slope_pct_per_eval": slope_pct,
+    }
 
 
 def converged(evals: list[dict], k: int) -> dict:
-    """Mean of the last `k` evaluations (cost split, CO2, comfort, return, gap), with k stated."""
+    """Mean of the last `k` evaluations (cost split, CO2, comfort, return, gap, score), with k stated."""
     if not evals:
         return {}
     last = evals[-k:]
@@ -149,7 +172,11 @@ def converged(evals: list[dict], k: int) -> dict:
         "gap_to_floor_pct",
         "normalised_score",
     )
-    return {"last_k": len(last), **{k_: float(np.mean([e[k_] for e in last])) for k_ in keys}}
+    out = {"last_k": len(last)}
+    for key in keys:
+        values = [e[key] for e in last]
+        out[key] = None if any(v is None for v in values) else float(np.mean(values))
+    return out
 
 
 def asdict_json(obj) -> dict:

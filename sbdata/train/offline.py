@@ -8,23 +8,29 @@ policy runs the scenario's evaluation day with the same protocol as online SAC.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tqdm import tqdm
+
+from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.datasets import ensure_installed
 from sbdata.train.buffers import parse_mix, select
 from sbdata.train.common import (
     RunDir,
     TrainingError,
+    TrainingInterrupted,
     asdict_json,
     check_config,
     converged,
+    convergence,
     effective_gamma,
     eval_config,
     eval_record,
     evaluate_actor,
     mean_losses,
-    quiet_d3rlpy,
     reference_days,
     set_threads,
 )
@@ -48,6 +54,7 @@ class OfflineTrainConfig:
     env_discount: str = "ignore"
     eval_every: int = 1_000
     converged_last_k: int = 3
+    stop_when_converged: bool = False  # stop before `updates` once `convergence` holds
     seed: int = 0
     torch_threads: int = 1
 
@@ -62,7 +69,7 @@ class OfflineTrainConfig:
 
 
 def build_algo(cfg: OfflineTrainConfig):
-    import d3rlpy
+    d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
     from d3rlpy.preprocessing import StandardObservationScaler
 
@@ -85,69 +92,93 @@ def build_algo(cfg: OfflineTrainConfig):
     ).create(device="cpu")
 
 
-def dataset_buffer(cfg: OfflineTrainConfig):
-    """An infinite d3rlpy buffer with exactly the mix's transitions, and the counts per source."""
-    from d3rlpy.dataset import InfiniteBuffer, ReplayBuffer
+def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
+    """An infinite d3rlpy buffer with exactly the mix's transitions, and the counts per source.
 
+    Datasets of the mix that are not installed are generated from their recipes first.
+    """
     sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
     if not sources or sum(s.transitions for s in sources) == 0:
         raise TrainingError("offline training needs a non-empty dataset mix")
+    ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
     pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
-    buffer = ReplayBuffer(InfiniteBuffer(), episodes=[p.to_d3rlpy() for p in pieces])
+    buffer = replay_buffer([p.to_d3rlpy() for p in pieces])
     return buffer, {s.dataset_id: s.transitions for s in sources}
 
 
 def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
-    """Train in `run_dir`; returns the summary (also written to summary.json)."""
-    import d3rlpy
+    """Train in `run_dir`; returns the summary (also written to summary.json).
 
-    quiet_d3rlpy()
+    Everything (env keywords, dataset mix, datasets) is checked before the run directory is written;
+    missing datasets are generated from their recipes. Offline runs keep no checkpoint: a rerun
+    starts again from update 0.
+    """
+    d3rlpy = import_d3rlpy()
     set_threads(cfg.torch_threads)
-    run = RunDir(run_dir, {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma})
     env_cfg = eval_config(cfg.scenario, cfg.env)
     scenario = env_cfg.resolve()
-    buffer, counts = dataset_buffer(cfg)
+    buffer, counts = dataset_buffer(cfg, progress=progress)
     d3rlpy.seed(cfg.seed)
     algo = build_algo(cfg)
     from d3rlpy.algos.utility import build_scalers_with_transition_picker
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
+    run = RunDir(run_dir, {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma})
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
     run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})
     losses: list[dict] = []
+    evals: list[dict] = []
+    done = 0
     t0 = time.perf_counter()
-    for step in range(1, cfg.updates + 1):
-        losses.append(algo.update(buffer.sample_transition_batch(cfg.batch_size)))
-        if step % cfg.eval_every == 0 or step == cfg.updates:
-            t1 = time.perf_counter()
-            day = evaluate_actor(env_cfg, algo.predict, scenario.evaluation_seed)
-            record = {
-                "iteration": step,
-                "grad_steps": step,
-                "update_s": t1 - t0,
-                "eval_s": time.perf_counter() - t1,
-                "eval": eval_record(day, reference),
-                **mean_losses(losses),
-            }
-            run.log(record)
-            losses = []
-            t0 = time.perf_counter()
-            if progress:
-                print(f"{cfg.algorithm} update {step}/{cfg.updates}: eval cost ${day.total_cost_usd:.2f}")
+    bar = tqdm(
+        total=cfg.updates, disable=not progress, file=sys.stderr, unit="upd", desc=f"{cfg.algorithm} {cfg.scenario}"
+    )
+    try:
+        for step in range(1, cfg.updates + 1):
+            losses.append(algo.update(buffer.sample_transition_batch(cfg.batch_size)))
+            done = step
+            bar.update(1)
+            if step % cfg.eval_every == 0 or step == cfg.updates:
+                t1 = time.perf_counter()
+                day = evaluate_actor(env_cfg, algo.predict, scenario.evaluation_seed)
+                record = {
+                    "iteration": step,
+                    "grad_steps": step,
+                    "update_s": t1 - t0,
+                    "eval_s": time.perf_counter() - t1,
+                    "eval": eval_record(day, reference),
+                    **mean_losses(losses),
+                }
+                run.log(record)
+                evals.append(record["eval"])
+                bar.set_postfix_str(f"eval ${day.total_cost_usd:.2f}")
+                losses = []
+                t0 = time.perf_counter()
+                if cfg.stop_when_converged and convergence(evals)["converged"]:
+                    break
+    except KeyboardInterrupt:
+        raise TrainingInterrupted(
+            f"stopped after update {done} of {cfg.updates}; offline runs keep no checkpoint, so rerunning the "
+            f"command in {run.path} starts again from update 0"
+        ) from None
+    finally:
+        bar.close()
     algo.save(str(run.path / "final.d3"))
-    evals = [m["eval"] for m in run.metrics() if "eval" in m]
     summary = {
         "algorithm": cfg.algorithm,
         "scenario": cfg.scenario,
         "dataset": counts,
         "effective_gamma": cfg.effective_gamma,
-        "updates": cfg.updates,
+        "updates": done,
+        "max_updates": cfg.updates,
         "seed": cfg.seed,
         "floor_usd": reference["floor"]["total_cost_usd"],
         "schedule_usd": reference["schedule"]["total_cost_usd"],
+        "random_usd": reference["random"]["total_cost_usd"],
         "converged": converged(evals, cfg.converged_last_k),
+        "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
     }

@@ -14,26 +14,31 @@ from __future__ import annotations
 
 import pickle
 import random
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.datasets import ensure_installed
 from sbdata.env import SB1Env
 from sbdata.train.buffers import check_capacity, parse_mix, select
 from sbdata.train.common import (
     RunDir,
     TrainingError,
+    TrainingInterrupted,
     asdict_json,
     check_config,
     converged,
+    convergence,
     effective_gamma,
     eval_config,
     eval_record,
     evaluate_actor,
     mean_losses,
-    quiet_d3rlpy,
     reference_days,
     set_threads,
 )
@@ -57,6 +62,7 @@ class SACTrainConfig:
     gamma: float = 0.99
     env_discount: str = "coupled"  # "coupled": gamma * 0.9 as sbsim + TF-Agents; "ignore": gamma alone
     initial_temperature: float = 1.0
+    stop_when_converged: bool = False  # stop before `iterations` once `convergence` holds
     eval_every: int = 5
     converged_last_k: int = 5
     checkpoint_every: int = 10
@@ -65,7 +71,16 @@ class SACTrainConfig:
 
     def __post_init__(self) -> None:
         check_config(
-            self, ("iterations", "collect_steps", "batch_size", "buffer_capacity", "eval_every", "checkpoint_every")
+            self,
+            (
+                "iterations",
+                "collect_steps",
+                "updates_per_iteration",
+                "batch_size",
+                "buffer_capacity",
+                "eval_every",
+                "checkpoint_every",
+            ),
         )
         if self.learning_rate <= 0 or not 0 < self.tau <= 1:
             raise TrainingError("learning_rate must be > 0 and tau in (0, 1]")
@@ -77,7 +92,7 @@ class SACTrainConfig:
 
 
 def _build_sac(cfg: SACTrainConfig, env):
-    import d3rlpy
+    d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
 
     enc = VectorEncoderFactory(hidden_units=list(cfg.hidden_units))
@@ -97,14 +112,16 @@ def _build_sac(cfg: SACTrainConfig, env):
     return sac
 
 
-def initial_buffer(cfg: SACTrainConfig, env):
-    """The FIFO buffer holding exactly the mix's transitions, and the per-source counts."""
-    from d3rlpy.dataset import FIFOBuffer, ReplayBuffer
+def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
+    """The FIFO buffer holding exactly the mix's transitions, and the per-source counts.
 
+    Datasets of the mix that are not installed are generated from their recipes first.
+    """
     sources = parse_mix(cfg.buffer, cfg.scenario)
     check_capacity(sources, cfg.buffer_capacity)
+    ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
     pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
-    buffer = ReplayBuffer(FIFOBuffer(cfg.buffer_capacity), env=env)
+    buffer = replay_buffer([], cfg.buffer_capacity, env=env)
     for p in pieces:
         buffer.append_episode(p.to_d3rlpy())
     counts = {s.dataset_id: s.transitions for s in sources}
@@ -157,12 +174,12 @@ def _save_checkpoint(path: Path, iteration: int, sac, buffer, rng: np.random.Gen
 
 def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
     import torch
-    from d3rlpy.dataset import Episode, FIFOBuffer, ReplayBuffer
+    from d3rlpy.dataset import Episode
 
     sac.load_model(str(path / "model.pt"))
     with (path / "state.pkl").open("rb") as f:
         state = pickle.load(f)  # noqa: S301 - written by this trainer in this run directory
-    buffer = ReplayBuffer(FIFOBuffer(cfg.buffer_capacity), env=env)
+    buffer = replay_buffer([], cfg.buffer_capacity, env=env)
     for o, a, r, t in state["episodes"]:
         buffer.append_episode(Episode(o, a, r, terminated=t))
     rng = np.random.default_rng()
@@ -175,19 +192,21 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
 
 
 def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
-    """Train (or resume) SAC in `run_dir`; returns the summary (also written to summary.json)."""
-    import d3rlpy
+    """Train (or resume) SAC in `run_dir`; returns the summary (also written to summary.json).
 
-    quiet_d3rlpy()
+    Everything (env keywords, buffer mix, datasets) is checked before the run directory is written.
+    Ctrl-C stops at once; the run resumes from its last checkpoint when the command is rerun.
+    """
+    d3rlpy = import_d3rlpy()
     set_threads(cfg.torch_threads)
     config = {"algorithm": "sac", **asdict_json(cfg), "effective_gamma": cfg.effective_gamma}
-    run = RunDir(run_dir, config)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     scenario = env_cfg.resolve()
     env = SB1Env(scenario=cfg.scenario, **cfg.env)
     d3rlpy.seed(cfg.seed)
     sac = _build_sac(cfg, env)
-    buffer, counts = initial_buffer(cfg, env)
+    buffer, counts = initial_buffer(cfg, env, progress=progress)
+    run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     rng = np.random.default_rng(cfg.seed)
     start = 0
@@ -203,33 +222,59 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     else:
         run.keep_metrics(0)
         run.log({"iteration": 0, "buffer_transitions": buffer.transition_count, "initial_buffer": counts})
-    for it in range(start + 1, cfg.iterations + 1):
-        t0 = time.perf_counter()
-        episode, ret = collect_episode(env, sac, int(rng.integers(2**31 - 1)), cfg.collect_steps)
-        buffer.append_episode(episode)
-        t1 = time.perf_counter()
-        losses = [sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)]
-        t2 = time.perf_counter()
-        record = {
-            "iteration": it,
-            "env_steps": it * cfg.collect_steps,
-            "grad_steps": sac.grad_step,
-            "buffer_transitions": buffer.transition_count,
-            "collect_return": ret,
-            "collect_s": t1 - t0,
-            "update_s": t2 - t1,
-            **mean_losses(losses),
-        }
-        if it % cfg.eval_every == 0 or it == cfg.iterations:
-            day = evaluate_actor(env_cfg, sac.predict, scenario.evaluation_seed)
-            record["eval"] = eval_record(day, reference)
-        record["eval_s"] = time.perf_counter() - t2
-        run.log(record)
-        if it % cfg.checkpoint_every == 0 or it == cfg.iterations:
-            _save_checkpoint(run.checkpoint, it, sac, buffer, rng)
-        if progress:
-            e = record.get("eval")
-            print(f"iteration {it}/{cfg.iterations}" + (f": eval cost ${e['total_cost_usd']:.2f}" if e else ""))
+    evals = [m["eval"] for m in run.metrics() if "eval" in m]
+    done = start
+    bar = tqdm(
+        total=cfg.iterations,
+        initial=start,
+        disable=not progress,
+        file=sys.stderr,
+        unit="it",
+        desc=f"sac {cfg.scenario}",
+    )
+    try:
+        for it in range(start + 1, cfg.iterations + 1):
+            if cfg.stop_when_converged and convergence(evals)["converged"]:
+                break
+            t0 = time.perf_counter()
+            episode, ret = collect_episode(env, sac, int(rng.integers(2**31 - 1)), cfg.collect_steps)
+            buffer.append_episode(episode)
+            t1 = time.perf_counter()
+            losses = [
+                sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)
+            ]
+            t2 = time.perf_counter()
+            record = {
+                "iteration": it,
+                "env_steps": it * cfg.collect_steps,
+                "grad_steps": sac.grad_step,
+                "buffer_transitions": buffer.transition_count,
+                "collect_return": ret,
+                "collect_s": t1 - t0,
+                "update_s": t2 - t1,
+                **mean_losses(losses),
+            }
+            if it % cfg.eval_every == 0 or it == cfg.iterations:
+                day = evaluate_actor(env_cfg, sac.predict, scenario.evaluation_seed)
+                record["eval"] = eval_record(day, reference)
+                evals.append(record["eval"])
+                bar.set_postfix_str(f"eval ${day.total_cost_usd:.2f}")
+            record["eval_s"] = time.perf_counter() - t2
+            run.log(record)
+            done = it
+            if it % cfg.checkpoint_every == 0 or it == cfg.iterations:
+                _save_checkpoint(run.checkpoint, it, sac, buffer, rng)
+            bar.update(1)
+    except KeyboardInterrupt:
+        saved = _checkpoint_iteration(run.checkpoint)
+        raise TrainingInterrupted(
+            f"stopped after iteration {done} of {cfg.iterations}; the checkpoint in {run.checkpoint} is at iteration "
+            f"{saved}: rerun the same command to resume from it"
+        ) from None
+    finally:
+        bar.close()
+    if done != cfg.iterations or not run.checkpoint.exists() or _checkpoint_iteration(run.checkpoint) != done:
+        _save_checkpoint(run.checkpoint, done, sac, buffer, rng)  # stopped early at convergence
     sac.save(str(run.path / "final.d3"))
     evals = [m["eval"] for m in run.metrics() if "eval" in m]
     summary = {
@@ -238,13 +283,24 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
         "buffer": cfg.buffer,
         "initial_buffer": counts,
         "effective_gamma": cfg.effective_gamma,
-        "iterations": cfg.iterations,
+        "iterations": done,
+        "max_iterations": cfg.iterations,
         "seed": cfg.seed,
         "floor_usd": reference["floor"]["total_cost_usd"],
         "schedule_usd": reference["schedule"]["total_cost_usd"],
+        "random_usd": reference["random"]["total_cost_usd"],
         "converged": converged(evals, cfg.converged_last_k),
+        "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
     }
     run.write_summary(summary)
     return summary
+
+
+def _checkpoint_iteration(path: Path) -> int:
+    """The iteration a checkpoint was saved at (0 when there is none)."""
+    if not (path / "state.pkl").exists():
+        return 0
+    with (path / "state.pkl").open("rb") as f:
+        return int(pickle.load(f)["iteration"])  # noqa: S301 - written by this trainer

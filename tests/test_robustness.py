@@ -1,0 +1,348 @@
+"""Long work shows progress, stops when asked, validates before it writes, and says true things.
+
+Each test here failed before its fix: progress that waited for every run, Ctrl-C that did not stop a
+study, typos that blocked their own retry, tracebacks instead of messages, leftovers after a kill,
+silently accepted nonsense, and numbers printed without what they were measured on.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shlex
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sbdata.datasets as sd
+from sbdata.cli import main
+from sbdata.env import ActionError, SB1Env
+from sbdata.study import runner
+from sbdata.study.runner import run_study
+from sbdata.study.spec import StudySpecError
+from sbdata.train.common import TrainingError
+from sbdata.train.online import SACTrainConfig
+
+from .conftest import TINY
+from .test_study import TINY_SPEC, write
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def error_of(capsys, *argv: str) -> str:
+    with pytest.raises(SystemExit) as e:
+        main(list(argv))
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("sbdata: error: ") and "Traceback" not in err, err
+    return err
+
+
+# --- progress and Ctrl-C --------------------------------------------------------------------------
+
+
+class CountingBar:
+    """A tqdm stand-in that records, at each update, how many run records exist."""
+
+    updates: list[int] = []
+    out: Path
+
+    def __init__(self, *args, initial: int = 0, **kwargs) -> None:
+        self.n = initial
+
+    def update(self, k: int) -> None:
+        self.n += k
+        CountingBar.updates.append(len(list((CountingBar.out / "records").glob("*.json"))))
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_the_study_bar_moves_as_each_run_finishes(tiny_datasets, tmp_path, monkeypatch, workers):
+    spec = write(tmp_path, TINY_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = "empty"'))
+    CountingBar.updates, CountingBar.out = [], tmp_path / "out"
+    monkeypatch.setattr(runner, "tqdm", CountingBar)
+    run_study(spec, tmp_path / "out", workers=workers, progress=False)
+    assert len(CountingBar.updates) == 4
+    assert CountingBar.updates[0] < 4, "the first update came only after every run had finished"
+    if workers == 1:
+        assert CountingBar.updates == [1, 2, 3, 4]
+
+
+SLOW_SPEC = TINY_SPEC.replace("iterations = 2", "iterations = 30").replace("seeds = [0, 1]", "seeds = [0, 1, 2, 3]")
+
+
+def test_ctrl_c_stops_a_study_at_once_and_it_resumes(tiny_datasets, tmp_path):
+    spec = write(tmp_path, SLOW_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = "empty"'))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "sbdata.cli", "study", "run", str(spec), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    deadline = time.time() + 240
+    while time.time() < deadline and not list((out / "records").glob("*.json")):
+        time.sleep(0.2)
+    assert list((out / "records").glob("*.json")), "no run finished in time"
+    proc.send_signal(signal.SIGINT)  # to the parent only: it must stop its workers itself
+    t = time.time()
+    _, err = proc.communicate(timeout=60)
+    assert time.time() - t < 15, "Ctrl-C took more than 15 s to stop the study"
+    assert proc.returncode == 130 and "rerun the same command to resume" in err and "Traceback" not in err
+    done = len(list((out / "records").glob("*.json")))
+    assert 1 <= done < 8
+    time.sleep(3)
+    assert len(list((out / "records").glob("*.json"))) == done, "workers kept running after Ctrl-C"
+
+
+def test_ctrl_c_in_a_numba_kernel_is_an_interrupt_not_a_traceback(capsys, monkeypatch):
+    import sbdata.cli as cli
+
+    def interrupted(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("<numba kernel> returned a result with an exception set") from exc
+
+    monkeypatch.setattr(cli, "floor", interrupted)
+    with pytest.raises(SystemExit) as e:
+        main(["floor"])
+    assert e.value.code == 130 and "sbdata: interrupted" in capsys.readouterr().err
+
+
+# --- validate before writing ------------------------------------------------------------------------
+
+
+def test_a_bad_spec_writes_nothing_and_the_corrected_one_runs(tiny_datasets, tmp_path):
+    bad = write(tmp_path, TINY_SPEC.replace('"schedule:288", "empty"', '"nonexistent:10"'), "bad.toml")
+    out = tmp_path / "out"
+    with pytest.raises(StudySpecError, match="no dataset 'nonexistent'"):
+        run_study(bad, out, progress=False)
+    assert not out.exists()
+    good = write(
+        tmp_path, TINY_SPEC.replace('"schedule:288", "empty"', '"empty"').replace("seeds = [0, 1]", "seeds = [0]")
+    )
+    assert run_study(good, out, workers=1, progress=False)["done"] == 2
+
+
+def test_a_bad_buffer_writes_no_run_directory(tiny_datasets, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    base = ["train", "sac", "--run-dir", str(run_dir), "--plan-scale", "0.15", "--uncalibrated"]
+    base += ["--iterations", "1", "--updates-per-iteration", "2", "--batch-size", "32", "--eval-every", "1"]
+    assert "malformed mix item" in error_of(capsys, *base, "--buffer", "schedule:abc")
+    assert not run_dir.exists()
+    assert main([*base, "--buffer", "schedule:100"]) == 0
+    assert json.loads((run_dir / "summary.json").read_text())["iterations"] == 1
+
+
+def test_a_run_directory_that_never_trained_takes_a_new_config(tiny_datasets, tmp_path):
+    from sbdata.train.common import RunDir
+
+    RunDir(tmp_path / "r", {"a": 1})
+    RunDir(tmp_path / "r", {"a": 2})  # nothing trained: replaced
+    assert json.loads((tmp_path / "r" / "config.json").read_text()) == {"a": 2}
+    (tmp_path / "r" / "metrics.jsonl").write_text('{"iteration": 1}\n')
+    with pytest.raises(TrainingError, match="another config"):
+        RunDir(tmp_path / "r", {"a": 3})
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"updates_per_iteration": 0}, "updates_per_iteration must be a whole number >= 1"),
+        ({"gamma": "high"}, "gamma must be a number"),
+        ({"env_discount": "couple"}, "env_discount must be"),
+    ],
+)
+def test_trainer_settings_are_checked(kwargs, message):
+    with pytest.raises(TrainingError, match=message):
+        SACTrainConfig(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["config.json", "metrics.jsonl", "reference.json"])
+def test_corrupt_run_files_are_named(tiny_datasets, tmp_path, capsys, name):
+    run_dir = tmp_path / "run"
+    base = ["train", "sac", "--run-dir", str(run_dir), "--plan-scale", "0.15", "--uncalibrated", "--buffer", "empty"]
+    base += ["--iterations", "1", "--updates-per-iteration", "2", "--batch-size", "32", "--eval-every", "1"]
+    assert main(base) == 0
+    capsys.readouterr()
+    if name == "metrics.jsonl":
+        (run_dir / "checkpoint").rename(tmp_path / "moved")  # a resume reads metrics.jsonl
+    (run_dir / name).write_text('{"truncated": ')
+    err = error_of(capsys, *base)
+    assert str(run_dir / name) in err
+
+
+# --- messages, not tracebacks ---------------------------------------------------------------------
+
+
+def test_simulate_bad_plans_and_render_names(tmp_path, capsys):
+    np.save(tmp_path / "empty.npy", np.zeros((0, 0), np.int8))
+    assert "too small" in error_of(capsys, "simulate", "--plan", str(tmp_path / "empty.npy"), "--steps", "1")
+    assert "ending in .png" in error_of(capsys, "simulate", "--scale", "0.15", "--steps", "1", "--render", "x.txt")
+    assert not (Path.cwd() / "x.txt").exists()
+
+
+def test_a_start_time_skipped_by_daylight_saving_is_refused(capsys):
+    err = error_of(capsys, "simulate", "--scale", "0.15", "--steps", "1", "--start", "2023-03-12T02:30")
+    assert "does not exist in US/Pacific" in err
+
+
+def test_celsius_in_a_fahrenheit_column_is_flagged(tmp_path):
+    from sbdata.sim.weather import ReplayWeather, WeatherUnitWarning
+
+    rows = ["Time,TempF"] + [
+        f"202301{d:02d}-{h:02d}00,{8 + 6 * np.sin(h / 24 * 2 * np.pi):.1f}" for d in (1, 2) for h in range(24)
+    ]
+    (tmp_path / "c.csv").write_text("\n".join(rows) + "\n")
+    with pytest.warns(WeatherUnitWarning, match="if the column holds °C"):
+        ReplayWeather.from_csv(tmp_path / "c.csv")
+
+
+def test_bool_and_complex_actions_are_refused(tiny_env):
+    env = SB1Env(**TINY)
+    env.reset(seed=0)
+    for action in (np.array([True, False]), np.array([0.5 + 0.5j, 0.0])):
+        with pytest.raises(ActionError, match="real numbers"):
+            env.step(action)
+
+
+# --- downloads and leftovers -------------------------------------------------------------------------
+
+
+@pytest.fixture()
+def one_dataset(tiny_env, tmp_path, monkeypatch):
+    from .test_datasets import ID, write_recipe
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(tmp_path / "catalogue"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    write_recipe(tmp_path / "catalogue")
+    sd.generate(sd.get_recipe(ID))
+    return ID
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda e: {k: v for k, v in e.items() if k != "bytes"}, "lacks bytes"),
+        (lambda e: {**e, "bytes": str(e["bytes"])}, "bytes must be a whole number"),
+        (lambda e: {**e, "url": "file:///etc/passwd"}, "is not http"),
+        (lambda e: "just a string", "is not an object"),
+    ],
+)
+def test_bad_index_entries_are_named(one_dataset, tmp_path, change, message):
+    import functools
+    import threading
+    from http.server import ThreadingHTTPServer
+
+    from .test_datasets import QuietHandler
+
+    folder = tmp_path / "remote"
+    entry = sd.pack(one_dataset, folder)
+    (folder / "index.json").write_text(json.dumps({"format": 1, "datasets": {one_dataset: change(entry)}}))
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(QuietHandler, directory=str(folder)))
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        with pytest.raises(sd.DatasetError, match=message):
+            sd.download(one_dataset, f"http://127.0.0.1:{httpd.server_address[1]}", force=True)
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+    assert sd.verify(one_dataset) == []
+
+
+def test_staging_left_by_a_killed_process_is_cleared(one_dataset, tmp_path):
+    staging = tmp_path / "minari" / ".staging"
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    leftover = staging / f"{dead.stdout.strip()}-0123abcd"
+    leftover.mkdir(parents=True)
+    (leftover / "main_data.hdf5").write_bytes(b"half")
+    sd.generate(sd.get_recipe(one_dataset), force=True)
+    assert not leftover.exists()
+
+
+def test_an_incomplete_dataset_is_named_the_same_way_everywhere(one_dataset, capsys):
+    (sd.dataset_dir(one_dataset) / "data" / "metadata.json").unlink()
+    with pytest.raises(sd.DatasetError, match="incomplete"):
+        sd.verify(one_dataset)
+    assert main(["datasets", "generate", one_dataset]) == 0  # no --force needed for a dataset that is not there
+    assert sd.verify(one_dataset) == []
+
+
+def test_generating_an_installed_dataset_again_is_not_an_error(one_dataset, capsys):
+    assert main(["datasets", "generate", one_dataset]) == 0
+    assert "already installed and matches its lock" in capsys.readouterr().out
+
+
+def test_train_generates_a_missing_dataset(tiny_env, tmp_path, monkeypatch):
+    from .test_datasets import write_recipe
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(tmp_path / "catalogue"))
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    write_recipe(tmp_path / "catalogue", "sbdata/sb1-summer/schedule-v3")
+    argv = ["train", "bc", "--run-dir", str(tmp_path / "bc"), "--plan-scale", "0.15", "--uncalibrated"]
+    assert main([*argv, "--dataset", "schedule:300", "--updates", "2", "--eval-every", "2", "--batch-size", "32"]) == 0
+    assert sd.verify("sbdata/sb1-summer/schedule-v3") == []
+
+
+# --- true things ------------------------------------------------------------------------------------
+
+
+def test_simulate_says_it_runs_an_uncalibrated_building(capsys):
+    assert main(["simulate", "--scale", "0.15", "--steps", "2", "--quiet"]) == 0
+    assert "uncalibrated" in capsys.readouterr().out
+    assert main(["simulate", "--scale", "0.15", "--steps", "2", "--quiet", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["building"]["calibrated"] is False
+
+
+def test_gap_rows_hold_the_difference_their_label_names():
+    from sbdata.study.report import gap_decomposition, markdown
+
+    def entry(mix: str, cost: float) -> dict:
+        return {
+            "kind": "study",
+            "scenario": "s",
+            "algorithm": "sac",
+            "params": {"buffer": mix},
+            "mix": mix,
+            "budget": {"iterations": 30},
+            "total_cost_usd": {"mean": cost, "ci95": None, "n": 1},
+            "floor_usd": 35.38,
+            "schedule_usd": 35.48,
+        }
+
+    gaps = gap_decomposition([entry("schedule:1440", 36.81), entry("empty", 36.82)])
+    rows = {r["component"].split(" (")[0]: r for r in gaps["s"]}
+    assert rows["buffer bias"]["cost_usd"] == pytest.approx(-0.01)  # pre-filled - empty
+    assert rows["residual"]["cost_usd"] == pytest.approx(1.44)  # empty - floor
+    text = markdown([], gaps)
+    assert "| buffer bias (pre-filled - empty) | -0.01 |" in text and "| residual (empty - floor) | +1.44 |" in text
+
+
+def test_the_score_is_anchored_on_random_actions_not_on_a_near_tie():
+    from sbdata.references import normalised_score
+
+    # sb1-summer: schedule $35.48 and min-action $35.38 are $0.10 apart; random actions cost ~$39.3
+    assert normalised_score(36.81, 35.38, 39.3) == pytest.approx(100 * (39.3 - 36.81) / (39.3 - 35.38))
+    assert normalised_score(35.38, 35.38, 39.3) == pytest.approx(100.0)
+    assert normalised_score(39.3, 35.38, 39.3) == pytest.approx(0.0)
+    assert normalised_score(40.0, 41.0, 39.3) is None  # random cheaper than the "floor": no score
+
+
+def test_the_readme_main_job_writes_only_ignored_paths():
+    text = (ROOT / "README.md").read_text()
+    command = re.search(r"```bash\n(python3 -m venv .*sbdata study run .*)\n```", text).group(1)
+    argv = shlex.split(command.split("&& sbdata ", 1)[1])
+    assert argv[:2] == ["study", "run"]
+    out = argv[argv.index("--out") + 1] if "--out" in argv else "runs/study-default"
+    written = [out] + ([argv[argv.index("--report") + 1]] if "--report" in argv else [])
+    for path in written:
+        probe = ROOT / path / "leaderboard.json"
+        ignored = subprocess.run(["git", "check-ignore", "-q", str(probe)], cwd=ROOT)
+        if ignored.returncode == 128:
+            pytest.skip("not a git checkout")
+        assert ignored.returncode == 0, f"the README's main job writes {path}, which git tracks"
