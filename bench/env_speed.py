@@ -5,8 +5,9 @@ against the grid fidelity and sbsim's 4.75 s per step (its full-size RL path on 
     python bench/env_speed.py --episodes 2   # more episodes per measurement
 
 Figures are whole episodes (288 steps) with random actions, reset included; the reset share is printed.
-Batches of `PARALLEL_MIN_BATCH` buildings or more run their kernels on numba's threads (NUMBA_NUM_THREADS,
-by default one per core); the vector rows are measured with those threads and with one, in the same run.
+Batches of `PARALLEL_MIN_BATCH` buildings or more run their kernels on numba's threads; the vector rows
+are measured with every core's thread (NUMBA_NUM_THREADS) and with one, in the same run.
+`bench/threads_under_load.py` measures the same next to busy processes.
 The best of `--repeats` measurements is printed: on a shared VM the others mostly measure the neighbours.
 """
 
@@ -22,7 +23,7 @@ import numpy as np
 
 import sbdata  # noqa: F401
 from sbdata.env import SB1Env, SB1VectorEnv
-from sbdata.sim.jit import PARALLEL_MIN_BATCH
+from sbdata.sim.jit import PARALLEL_MIN_BATCH, kernel_threads, set_kernel_threads
 
 SBSIM_S_PER_STEP = 4.75
 
@@ -94,7 +95,7 @@ def main() -> None:
     if args.plan_scale is not None:
         kwargs.update(plan_scale=args.plan_scale, calibrated=False)
     machine = platform.processor() or platform.machine()
-    threads = numba.get_num_threads()
+    threads = max(kernel_threads(), numba.config.NUMBA_NUM_THREADS)
     print(
         f"machine: {machine}, {os.cpu_count()} CPUs, {platform.python_implementation()} {platform.python_version()}, "
         f"numba {numba.__version__} with {threads} threads"
@@ -109,13 +110,13 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     for b in args.batches:
         for n in [threads, 1] if b >= PARALLEL_MIN_BATCH and threads > 1 else [1]:
-            numba.set_num_threads(n)
+            set_kernel_threads(n)
             v = best(lambda b=b: vector(kwargs, b, args.episodes), args.repeats)
             print(
                 f"| {b} | {n} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | "
                 f"{100 * v['reset_share']:.1f}% | {SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
             )
-    numba.set_num_threads(threads)
+    set_kernel_threads(kernel_threads())
     if args.grid_steps:
         env = SB1Env(fidelity="grid", **kwargs)
         env.reset(seed=0)

@@ -134,6 +134,9 @@ def _d3rlpy(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
 
 
 def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
+    from sbdata.d3rlpy_support import import_gym_quietly
+
+    import_gym_quietly()  # stable-baselines3 imports gym 0.26 when it is installed
     try:
         from stable_baselines3.common.save_util import load_from_zip_file
     except ImportError as exc:

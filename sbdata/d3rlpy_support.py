@@ -17,12 +17,17 @@ import sys
 ACTION_SIZE = 2  # supply-water and supply-air setpoints
 
 
+def import_gym_quietly() -> None:
+    """Import gym 0.26 (if installed) with its notice swallowed: d3rlpy and stable-baselines3 import it."""
+    if "gym" not in sys.modules:
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.suppress(ImportError):
+            import gym  # noqa: F401
+
+
 def import_d3rlpy():
     """The d3rlpy module, imported without gym's notice and with structlog below WARNING muted."""
     global _QUIET
-    if "d3rlpy" not in sys.modules and "gym" not in sys.modules:
-        with contextlib.redirect_stderr(io.StringIO()):
-            import gym  # noqa: F401 - d3rlpy imports it; the notice goes to the swallowed stream
+    import_gym_quietly()
     import d3rlpy
 
     if not _QUIET:

@@ -246,3 +246,43 @@ def test_parallel_kernels_give_the_serial_bits(tiny_env, monkeypatch):
         runs.append((obs, reward, info["C1"], info["boiler_gas_w"], vec.core.state.exo.occupancy_reward))
     for a, b in zip(*runs, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_thread_count_knob_and_passive_waits(monkeypatch):
+    import subprocess
+    import sys
+
+    code = (
+        "import os\n"
+        "from sbdata.sim import jit\n"
+        "print(os.environ['OMP_WAIT_POLICY'], jit.kernel_threads())\n"
+        "import numpy as np\n"
+        "from sbdata.env import SB1VectorEnv\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k not in ("OMP_WAIT_POLICY", "SBDATA_NUM_THREADS")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "SBDATA_NUM_THREADS": "1"}
+    )
+    assert out.stdout.split() == ["PASSIVE", "1"], out.stderr
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "OMP_WAIT_POLICY": "active"}
+    )
+    assert out.stdout.split()[0] == "active", "a policy the user set is kept"
+    bad = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env={**env, "SBDATA_NUM_THREADS": "two"}
+    )
+    assert bad.returncode != 0 and "SBDATA_NUM_THREADS must be a whole number >= 1" in bad.stderr
+
+
+def test_one_kernel_thread_runs_the_serial_twin(monkeypatch):
+    from sbdata.sim import jit
+
+    kernel = jit.BatchKernel(serial="serial", parallel="parallel")
+    before = jit.kernel_threads()
+    try:
+        jit.set_kernel_threads(1)
+        assert kernel(1024) == "serial"
+        if jit.set_kernel_threads(2) == 2:
+            assert kernel(1024) == "parallel" and kernel(jit.PARALLEL_MIN_BATCH - 1) == "serial"
+    finally:
+        jit.set_kernel_threads(before)

@@ -104,7 +104,15 @@ def test_grid_expansion(tmp_path):
     assert {r.params["env_discount"] for r in runs if r.algorithm == "sac"} == {"coupled", "ignore"}
 
 
-def test_methods_narrow_scenarios_and_override_the_budget(tmp_path):
+@pytest.fixture()
+def real_catalogue(monkeypatch):
+    """The repository's catalogue (another fixture may have pointed SBDATA_CATALOGUE at a tiny one)."""
+    from sbdata.datasets.recipes import REPO_CATALOGUE
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))
+
+
+def test_methods_narrow_scenarios_and_override_the_budget(tmp_path, real_catalogue):
     text = TINY_SPEC.replace('["sb1-summer"]', '["sb1-summer", "sb1-winter"]').replace(
         'algorithm = "bc"', 'algorithm = "bc"\nscenarios = ["sb1-winter"]\nbudget = { offline_updates = 9 }'
     )
@@ -117,10 +125,7 @@ def test_methods_narrow_scenarios_and_override_the_budget(tmp_path):
 
 
 @pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix"])
-def test_shipped_specs_parse(name, monkeypatch):
-    from sbdata.datasets.recipes import REPO_CATALOGUE
-
-    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))  # the specs name the real catalogue's datasets
+def test_shipped_specs_parse(name, real_catalogue):
     spec = read_spec(EVAL / f"{name}.toml")
     assert spec.runs() and len(spec.seeds) >= 2
 

@@ -20,9 +20,13 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from sbdata.env import SB1VectorEnv
+from sbdata.d3rlpy_support import import_gym_quietly
+
+import_gym_quietly()  # stable-baselines3 imports gym 0.26 when it is installed (d3rlpy pulls it in)
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn  # noqa: E402
+
+from sbdata.env import SB1VectorEnv  # noqa: E402
 
 
 class SB3VecEnv(VecEnv):

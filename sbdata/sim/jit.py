@@ -26,7 +26,12 @@ import numba
 import numpy as np
 from numba import njit
 
-PARALLEL_MIN_BATCH = 32  # buildings from which a batch kernel runs on numba's threads (NUMBA_NUM_THREADS of them)
+PARALLEL_MIN_BATCH = 32  # buildings from which a batch kernel runs on `kernel_threads()` threads
+# GNU OpenMP (numba's threading layer here) spins its idle threads by default; next to another busy
+# process that spins too, a 256-building env fell from 300k to 5.5k env-steps/s. Passive waits held
+# 1.3-1.4x one thread there (bench/threads_under_load.py, docs/environment.md). Set before numba
+# loads its OpenMP runtime; a value the user set is kept.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 PACKAGE = Path(__file__).resolve().parents[1]
 KERNEL_SOURCES = ("sim/*.py", "observations.py")  # the modules with kernels and all they compile in, under PACKAGE
 
@@ -112,7 +117,32 @@ class BatchKernel:
     parallel: numba.core.registry.CPUDispatcher
 
     def __call__(self, batch: int) -> numba.core.registry.CPUDispatcher:
-        return self.parallel if batch >= PARALLEL_MIN_BATCH else self.serial
+        return self.parallel if batch >= PARALLEL_MIN_BATCH and kernel_threads() > 1 else self.serial
+
+
+_THREADS: list[int] = []  # the batch kernels' thread count, once set
+
+
+def kernel_threads() -> int:
+    """Threads the batch kernels run on: `set_kernel_threads`, else $SBDATA_NUM_THREADS, else every core
+    numba sees (NUMBA_NUM_THREADS); never more than that."""
+    if not _THREADS:
+        text = os.environ.get("SBDATA_NUM_THREADS", str(numba.config.NUMBA_NUM_THREADS))
+        if not text.isdigit() or int(text) < 1:
+            raise ValueError(f"SBDATA_NUM_THREADS must be a whole number >= 1, got {text!r}")
+        set_kernel_threads(int(text))
+    return _THREADS[0]
+
+
+def set_kernel_threads(n: int) -> int:
+    """Run the batch kernels of big batches on `n` threads (capped at NUMBA_NUM_THREADS); returns the count."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"kernel threads must be a whole number >= 1, got {n!r}")
+    n = min(n, numba.config.NUMBA_NUM_THREADS)
+    if n > 1:
+        numba.set_num_threads(n)
+    _THREADS[:] = [n]
+    return n
 
 
 def batch_kernel(fn: Callable) -> BatchKernel:
