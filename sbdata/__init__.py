@@ -1,14 +1,19 @@
 """sbdata: a fast, batched re-implementation of Google sbsim's SB1 building for HVAC RL.
 
-Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summer` scenario) and
-`sbdata/SB1Winter-v0` (`sb1-winter`); both take the keywords of `sbdata.env.EnvConfig`.
+Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summer` scenario),
+`sbdata/SB1Winter-v0` (`sb1-winter`) and `sbdata/SB1Shoulder-v0` (`sb1-shoulder`); all take the
+keywords of `sbdata.env.EnvConfig`.
 """
 
 import gymnasium as _gym
 
 __version__ = "0.2.0"
 
-for _id, _scenario in (("sbdata/SB1-v0", "sb1-summer"), ("sbdata/SB1Winter-v0", "sb1-winter")):
+for _id, _scenario in (
+    ("sbdata/SB1-v0", "sb1-summer"),
+    ("sbdata/SB1Winter-v0", "sb1-winter"),
+    ("sbdata/SB1Shoulder-v0", "sb1-shoulder"),
+):
     _gym.register(
         id=_id,
         entry_point="sbdata.env:SB1Env",

@@ -61,11 +61,6 @@ def closed_loop(
     return {"zone_temp": np.stack(zones), "cost_usd": cost, "co2_kg": co2}
 
 
-def network_name(scenario: Scenario) -> str:
-    """File stem of a scenario's zone network: its plan and physics, and the scenario it was fitted on."""
-    return f"{scenario.plan_key()}-{scenario.name}"
-
-
 def _recorded_day(sc: Scenario, grid, label: str, initial, work_dir: Path | None, progress: bool) -> Trajectory:
     saved = None if work_dir is None else work_dir / f"grid-{sc.name}-{sc.reset_key()}-{label}.npz"
     if saved is not None and saved.exists():
@@ -100,7 +95,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
             (label, initial, _recorded_day(sc, grid, label, initial, work_dir, progress)) for label, initial in starts
         ]
         params = fit(grid, days[0][2], meta={"plan_key": sc.plan_key(), "fitted_on": f"{sc.name}/{days[0][0]}"})
-        name = network_name(sc)
+        name = sc.network_name()
         params.save(out_dir / "zone" / f"{name}.npz")
         report["networks"][sc.name] = {"file": f"zone/{name}.npz", "nodes": params.n_nodes, "fitted_on": days[0][0]}
         model = ZoneModel.from_params(params, grid.floorplan)
@@ -132,5 +127,8 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
                     }
                 )
     report["wall_time_s"] = time.perf_counter() - clock
-    (out_dir / "zone" / f"{scenarios[0].plan_key()}-report.json").write_text(json.dumps(report, indent=2) + "\n")
+    kinds = {s.reset for s in scenarios if s.calibrated}
+    suffix = "" if kinds <= {"conditioned"} else "-" + "-".join(sorted(kinds))
+    path = out_dir / "zone" / f"{scenarios[0].plan_key()}{suffix}-report.json"
+    path.write_text(json.dumps(report, indent=2) + "\n")
     return report

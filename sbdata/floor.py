@@ -2,13 +2,17 @@
 
 Rows, each one episode on the scenario's evaluation day (occupants seeded like sbsim):
 - `schedule`, `schedule-sbsim`: the rule-based baselines (intended and sbsim's effective hours);
-- `min-action`: both setpoints at the bottom of the normal range (310 K water, 285 K air): the floor;
+- `min-action`: both setpoints at the bottom of the normal range (310 K water, 285 K air);
 - `min-action-300K`: the same with the water range expanded down to 300 K (the paper's expanded space);
 - `min-action-290K`: expanded to 290 K, where sbsim's `water_temp < outside_temp` assert fires in summer;
   the row reports the error instead of totals when it does;
 - `best-constant`: the cheapest of a grid of constant setpoints (water 310-355 K by 5 K, air 285-300 K
-  by 5 K), by default at zone fidelity only. In summer it is the floor itself; in winter, where zones
-  heat, it is not min-action.
+  by 5 K), by default at zone fidelity only;
+- `searched-unconstrained`, `searched-constrained`: the searched floors (`sbdata.floor_search`), where
+  `sbdata floor-search` was run for this building and day. The constrained one (comfort no worse than
+  the schedule's) is the floor every gap and score is measured against; without it, min-action is.
+`beats_the_floor` names any row with the scenario's bounds and comfort held that costs more than a
+cent less than the floor: the search missed it, and the floor is not the floor.
 """
 
 from __future__ import annotations
@@ -33,10 +37,14 @@ ROWS = (
 
 
 def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
-    """Every row's totals (or its error), plus the floor and the schedule gap. Costs in USD/day.
+    """Every row's totals (or its error), the searched floors, and the gap of each row to the floor.
 
-    scan: add the best-constant row (40 days); by default only at zone fidelity, where it takes a second.
+    Costs in USD/day. The floor is the constrained searched floor where one was searched for this
+    building and day (`sbdata floor-search`), else min-action. scan: add the best-constant row
+    (40 days); by default only at zone fidelity, where it takes a second.
     """
+    from sbdata.floor_search import hourly_policy, load_floors
+
     scenario = config.resolve()
     seed = scenario.evaluation_seed
     rows = []
@@ -55,39 +63,84 @@ def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
         rows.append(row)
     if config.fidelity == "zone" if scan is None else scan:
         rows.append(best_constant(config))
+    floors = load_floors(config)
+    bounds = Bounds(scenario.water_bounds_k, scenario.air_bounds_k)
+    for kind in ("unconstrained", "constrained"):
+        if floors is None:
+            continue
+        found = floors[kind]
+        limit = found["comfort_limit_pct"]
+        day = run_episodes(config, hourly_policy(found["water_k"], found["air_k"], bounds), [seed])[0]
+        rows.append(
+            {
+                "row": f"searched-{kind}",
+                "policy": "24 hourly setpoint pairs (CMA-ES)"
+                + ("" if limit is None else f", comfort <= the schedule's {limit:.2f}%"),
+                "water_bounds_k": list(scenario.water_bounds_k),
+                **day.to_dict(),
+            }
+        )
     by = {r["row"]: r for r in rows}
-    floor = by["min-action"]["total_cost_usd"]
+    floor_row = by["searched-constrained"] if floors is not None else by["min-action"]
+    floor = floor_row["total_cost_usd"]
     for r in rows:
         if "total_cost_usd" in r:
             r["gap_to_floor_usd"] = r["total_cost_usd"] - floor
             r["gap_to_floor_pct"] = 100.0 * (r["total_cost_usd"] - floor) / floor
+    limit = by["schedule"]["comfort_violation_pct"]
+    beaten = [
+        r["row"]
+        for r in rows
+        if "total_cost_usd" in r
+        and r["water_bounds_k"] == list(scenario.water_bounds_k)
+        and r["comfort_violation_pct"] <= limit + 1e-9
+        and r["total_cost_usd"] < floor - FLOOR_TOLERANCE_USD
+    ]
     return {
         "scenario": scenario.name,
         "fidelity": config.fidelity,
         "calibrated": scenario.calibrated,
+        "reset": scenario.reset if scenario.calibrated else f"uniform {scenario.uniform_reset_k:g} K",
         "physics": scenario.physics,
         "evaluation_seed": seed,
         "start_local": scenario.start_local,
         "days": scenario.days,
+        "floor_row": floor_row["row"],
         "floor_usd_per_day": floor / scenario.days,
+        "searched": None if floors is None else {k: floors[k] for k in ("unconstrained", "constrained")},
+        "beats_the_floor": beaten,
         "rows": rows,
         "note": "costs are true costs; sbsim's 160 kW cap applies only inside the reward's C2 term "
         "(electricity_cost_capped_usd)",
     }
 
 
+FLOOR_TOLERANCE_USD = 0.01  # a row this much below the floor, comfort held, means the search missed it
+
+
 SCAN_WATER_K = np.arange(310.0, 355.1, 5.0)
 SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
 
 
-def best_constant(config: EnvConfig) -> dict:
-    """The cheapest constant setpoints of the scan, all days run side by side in one vector env."""
+def _scan(config: EnvConfig):
     sc = config.resolve()
     water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, SCAN_AIR_K, indexing="ij"))
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
     actions = bounds.to_action(water, air)
     days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water))
-    best = int(np.argmin([d.total_cost_usd for d in days]))
+    return water, air, days, int(np.argmin([d.total_cost_usd for d in days]))
+
+
+def best_constant_setpoints(config: EnvConfig) -> tuple[float, float]:
+    """The (water, air) setpoints (K) of the cheapest constant policy of the scan."""
+    water, air, _, best = _scan(config)
+    return float(water[best]), float(air[best])
+
+
+def best_constant(config: EnvConfig) -> dict:
+    """The cheapest constant setpoints of the scan, all days run side by side in one vector env."""
+    sc = config.resolve()
+    water, air, days, best = _scan(config)
     return {
         "row": "best-constant",
         "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)})",

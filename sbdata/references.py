@@ -1,8 +1,10 @@
 """The reference days every score is measured against: the floor, the schedule and random actions.
 
 All three run on the scenario's evaluation day (its occupancy seed) with the same env config as the
-policy being scored. The floor is the min-action day; the schedule is the rule-based baseline;
-random is uniform random actions, averaged over `RANDOM_SEEDS` policy seeds.
+policy being scored. The floor is the searched floor (`sbdata.floor_search`: the cheapest hourly
+setpoint schedule found with comfort no worse than the schedule's) where one was searched for the
+building and day, else min-action; the schedule is the rule-based baseline; random is uniform random
+actions, averaged over `RANDOM_SEEDS` policy seeds.
 
 The normalised score follows D4RL's convention on cost: 0 = random actions, 100 = the floor. Scores
 above 100 beat the floor; below 0, random actions do better.
@@ -24,7 +26,7 @@ def rule_policy(name: str, config: EnvConfig, seed: int = 0):
     """A built-in policy for `config`'s action bounds and clock."""
     sc = config.resolve()
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
-    return make_policy(name, bounds, seed=seed, utc_offset_h=utc_offset_hours(sc.start_utc))
+    return make_policy(name, bounds, seed=seed, utc_offset_h=utc_offset_hours(sc.start_utc), config=config)
 
 
 def mean_day(days: list[DayTotals]) -> dict:
@@ -33,14 +35,29 @@ def mean_day(days: list[DayTotals]) -> dict:
     return {**out, "steps": days[0].steps, "seed": days[0].seed}
 
 
+def floor_policy_name(config: EnvConfig) -> str:
+    """ "floor" (the searched floor, comfort no worse than the schedule's) where one was searched for this
+    building and day (`sbdata floor-search`), else "min-action"."""
+    from sbdata.floor_search import load_floors
+
+    return "floor" if load_floors(config) is not None else "min-action"
+
+
 def reference_days(config: EnvConfig, seed: int | None = None) -> dict:
-    """{"floor", "schedule", "random"}: each a day's totals (a dict) on occupancy seed `seed`
-    (default: the scenario's evaluation seed); "random" is the mean over `RANDOM_SEEDS` policy seeds."""
+    """{"floor", "schedule", "random", "floor_policy"}: each a day's totals (a dict) on occupancy seed
+    `seed` (default: the scenario's evaluation seed); "random" is the mean over `RANDOM_SEEDS` policy
+    seeds; "floor_policy" names the policy of "floor" (`floor_policy_name`)."""
     seed = config.resolve().evaluation_seed if seed is None else seed
-    floor = run_episodes(config, rule_policy("min-action", config), [seed])[0]
+    floor_policy = floor_policy_name(config)
+    floor = run_episodes(config, rule_policy(floor_policy, config), [seed])[0]
     schedule = run_episodes(config, rule_policy("schedule", config), [seed])[0]
     random = [run_episodes(config, rule_policy("random", config, seed=s), [seed])[0] for s in range(RANDOM_SEEDS)]
-    return {"floor": floor.to_dict(), "schedule": schedule.to_dict(), "random": mean_day(random)}
+    return {
+        "floor": floor.to_dict(),
+        "schedule": schedule.to_dict(),
+        "random": mean_day(random),
+        "floor_policy": floor_policy,
+    }
 
 
 def normalised_score(cost_usd: float, floor_usd: float, random_usd: float) -> float | None:

@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.sim.clock import parse_time
+from sbdata.jsonfiles import write_json
+from sbdata.sim.clock import parse_time, utc_offset_hours
 from sbdata.sim.physics import Physics
 from sbdata.sim.plan_generator import SB1Layout, generate_sb1_plan
 from sbdata.sim.simulator import Building, make_building
@@ -51,8 +52,12 @@ class Scenario:
     plan_scale: float = 1.0
     calibrated: bool = True
     end_office_width_m: float = 10.0  # calibrated plan layout
-    spinup_hold_k: float = 296.0  # calibrated reset field
-    spinup_days: float = 3.0
+    reset: str = "operational"  # calibrated reset field: "operational" or "conditioned" (sbdata 0.1's)
+    spinup_policy: str = "schedule"  # operational: the rule policy the building ran before the start
+    spinup_days: float = 14.0  # operational: days of operation before the start
+    spinup_start_k: float = 294.0  # operational: the uniform field the operation starts from
+    spinup_hold_k: float = 296.0  # conditioned: the zone mean the ideal controller holds
+    conditioned_days: float = 3.0  # conditioned: days of the conditioned spin-up
     uniform_reset_k: float = 294.0  # uncalibrated reset field
     water_bounds_k: tuple[float, float] = (310.0, 355.0)
     air_bounds_k: tuple[float, float] = (285.0, 300.0)
@@ -94,8 +99,19 @@ class Scenario:
         if not self.calibrated:
             return f"uniform{self.uniform_reset_k:g}"
         weather = self.weather_csv or f"sin{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}"
-        text = f"{self.plan_key()}|{weather}|{self.start_local}|{self.spinup_hold_k}|{self.spinup_days}"
-        return f"spinup-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
+        if self.reset == "conditioned":
+            text = f"{self.plan_key()}|{weather}|{self.start_local}|{self.spinup_hold_k}|{self.conditioned_days}"
+            return f"spinup-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
+        text = (
+            f"{self.plan_key()}|{weather}|{self.start_local}|operational|{self.spinup_policy}|{self.spinup_days}|"
+            f"{self.spinup_start_k}"
+        )
+        return f"operational-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
+
+    def network_name(self) -> str:
+        """File stem of the scenario's zone network: plan and physics, scenario, and (operational) reset kind."""
+        stem = f"{self.plan_key()}-{self.name}"
+        return stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -111,7 +127,14 @@ SCENARIOS: dict[str, Scenario] = {
         start_local="2023-01-12T00:00",
         sinusoid_k=(273.15, 283.15),
     ),
+    "sb1-shoulder": Scenario(
+        name="sb1-shoulder",
+        description="SB1 spring weekday: 2023-04-13 US/Pacific, outdoor 8-16 °C",
+        start_local="2023-04-13T00:00",
+        sinusoid_k=(281.15, 289.15),
+    ),
 }
+RESET_KINDS = ("operational", "conditioned")
 
 
 HELD_OUT_SEED_BASE = 50_000  # held-out occupancy seeds are 50,000 + i; dataset recipes may not use them
@@ -133,7 +156,10 @@ def get_scenario(name: str | Scenario, **changes) -> Scenario:
         base = SCENARIOS[name]
     else:
         raise ScenarioError(f"unknown scenario {name!r}: known scenarios are {', '.join(SCENARIOS)}")
-    return base.replace(**changes) if changes else base
+    sc = base.replace(**changes) if changes else base
+    if sc.reset not in RESET_KINDS:
+        raise ScenarioError(f"unknown reset field {sc.reset!r}: allowed are {', '.join(RESET_KINDS)}")
+    return sc
 
 
 def cache_dir() -> Path:
@@ -147,7 +173,7 @@ def zone_params_path(scenario: Scenario) -> Path | None:
     The cache (`sbdata fit-zone` output) comes before the networks shipped with the package.
     """
     for base in (cache_dir() / "zone", DATA_DIR / "zone"):
-        for stem in (f"{scenario.plan_key()}-{scenario.name}", scenario.plan_key()):
+        for stem in (scenario.network_name(), scenario.plan_key()):
             path = base / f"{stem}.npz"
             if path.exists():
                 return path
@@ -174,8 +200,10 @@ def build(
         path = zone_params_path(scenario)
         if path is None:
             raise ScenarioError(
-                f"no fitted zone network for plan {scenario.plan_key()!r}: fit one with "
-                f"`sbdata fit-zone {scenario.name}` (it writes to {cache_dir() / 'zone'}), or use fidelity='grid'"
+                f"no fitted zone network for plan {scenario.plan_key()!r}: fit one with `sbdata fit-zone "
+                f"{scenario.name}{'' if scenario.calibrated else ' --uncalibrated'}"
+                f"{'' if scenario.plan_scale == 1.0 else f' --plan-scale {scenario.plan_scale:g}'}` "
+                f"(it writes to {cache_dir() / 'zone'}), or use fidelity='grid'"
             )
         params = _load_zone_params(str(path))
     return make_building(_plan(scenario), scenario.weather(), physics, fidelity=fidelity, zone_params=params)
@@ -204,15 +232,25 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
 
 def grid_reset_field(scenario: Scenario, progress: bool = False) -> np.ndarray:
     """The calibrated (H, W) spin-up field of the scenario, from the cache or computed and cached."""
-    from sbdata.sim.spinup import conditioned_spinup
+    from sbdata.sim.spinup import conditioned_spinup, operational_spinup
 
     path = cache_dir() / "reset" / f"{scenario.reset_key()}-grid.npy"
     if path.exists():
         return np.load(path)
     building = build(scenario, fidelity="grid")
-    field = conditioned_spinup(
-        building, scenario.start_utc, scenario.spinup_days, scenario.spinup_hold_k, progress=progress
-    )
+    if scenario.reset == "conditioned":
+        field = conditioned_spinup(
+            building, scenario.start_utc, scenario.conditioned_days, scenario.spinup_hold_k, progress=progress
+        )
+    else:
+        from sbdata.policies import make_policy
+
+        policy = make_policy(scenario.spinup_policy, utc_offset_h=utc_offset_hours(scenario.start_utc))
+        field, days = operational_spinup(
+            building, scenario.start_utc, scenario.spinup_days, policy, scenario.spinup_start_k, progress=progress
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(path.with_name(f"{scenario.reset_key()}-spinup.json"), {"scenario": scenario.name, "days": days})
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp.npy")
     np.save(tmp, field)

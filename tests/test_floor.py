@@ -51,3 +51,81 @@ def test_floor_cli_unknown_scenario(tiny_env, capsys):
         main(["floor", "--scenario", "sb9", "--plan-scale", "0.15", "--uncalibrated"])
     assert e.value.code == 2
     assert "unknown scenario 'sb9'" in capsys.readouterr().err
+
+
+@pytest.fixture()
+def private_cache(tiny_env, tmp_path, monkeypatch):
+    """A copy of the tiny building's cache, so a floor searched here does not change other tests' floor."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    cache = tmp_path / "cache"
+    shutil.copytree(Path(os.environ["SBDATA_CACHE"]) / "zone", cache / "zone")
+    monkeypatch.setenv("SBDATA_CACHE", str(cache))
+    return cache
+
+
+def test_floor_search_is_no_worse_than_its_starts_and_becomes_the_floor(private_cache, capsys):
+    from sbdata.floor_search import SearchSettings, load_floors, run_floor_search
+    from sbdata.references import reference_days
+
+    config = make_config(**TINY_KW)
+    assert load_floors(config) is None
+    result = run_floor_search(config, private_cache, SearchSettings(generations=3, popsize=6), grid=True)
+    for kind in ("unconstrained", "constrained"):
+        found = result[kind]
+        assert found["generations"] == 6 and len(found["water_k"]) == len(found["air_k"]) == 24
+        starts = found["start_points"]
+        limit = found["comfort_limit_pct"]
+        eligible = [d for d in starts.values() if limit is None or d["comfort_violation_pct"] <= limit]
+        assert found["day"]["total_cost_usd"] <= min(d["total_cost_usd"] for d in eligible) + 1e-9
+        assert set(found["grid"]) == {"searched", "min-action", "schedule"}
+    constrained = result["constrained"]
+    assert constrained["comfort_limit_pct"] == pytest.approx(result["schedule"]["comfort_violation_pct"])
+    assert constrained["feasible"] and constrained["day"]["comfort_violation_pct"] <= constrained["comfort_limit_pct"]
+    assert result["unconstrained"]["day"]["total_cost_usd"] <= constrained["day"]["total_cost_usd"] + 1e-9
+    # the searched floor is now what `sbdata floor`, the references and the "floor" policy use
+    floor = measure_floor(config)
+    rows = {r["row"]: r for r in floor["rows"]}
+    assert floor["floor_row"] == "searched-constrained" and floor["beats_the_floor"] == []
+    assert rows["searched-constrained"]["total_cost_usd"] == pytest.approx(constrained["day"]["total_cost_usd"])
+    reference = reference_days(config)
+    assert reference["floor_policy"] == "floor"
+    assert reference["floor"]["total_cost_usd"] == pytest.approx(constrained["day"]["total_cost_usd"])
+    assert main(["floor", "--plan-scale", "0.15", "--uncalibrated"]) == 0
+    assert "floor (searched-constrained)" in capsys.readouterr().out
+
+
+def test_without_a_search_min_action_stands_in_and_cheaper_rows_are_named(tiny_env):
+    result = measure_floor(make_config(**TINY_KW))
+    assert result["floor_row"] == "min-action" and result["searched"] is None
+    rows = {r["row"]: r for r in result["rows"]}
+    limit = rows["schedule"]["comfort_violation_pct"]
+    cheaper = [
+        r["row"]
+        for r in result["rows"]
+        if "total_cost_usd" in r
+        and r["water_bounds_k"] == [310.0, 355.0]
+        and r["comfort_violation_pct"] <= limit
+        and r["total_cost_usd"] < rows["min-action"]["total_cost_usd"] - 0.01
+    ]
+    assert result["beats_the_floor"] == cheaper
+
+
+def test_hourly_policy_follows_the_local_hour():
+    import numpy as np
+
+    from sbdata.floor_search import hourly_policy
+    from sbdata.policies import Bounds
+    from sbdata.sim.clock import parse_time
+
+    water = np.linspace(310.0, 355.0, 24)
+    policy = hourly_policy(water, np.full(24, 285.0), Bounds())
+    t = np.array([parse_time("2023-07-06T13:30", "US/Pacific"), parse_time("2023-07-06T00:05", "US/Pacific")])
+    a = policy(np.zeros((2, 53)), t)
+    np.testing.assert_allclose(a[:, 0], Bounds().to_action(water[[13, 0]], np.full(2, 285.0))[:, 0])
+    np.testing.assert_allclose(a[:, 1], -1.0)
+
+
+TINY_KW = {"plan_scale": 0.15, "calibrated": False}

@@ -45,8 +45,10 @@ def render_catalogue() -> str:
     if old:
         lines += [
             "",
-            "Superseded (still loadable and verifiable when installed or downloaded; this sbdata cannot regenerate "
-            "them bit for bit): " + ", ".join(f"`{r.id}` (by `{r.superseded_by}`)" for r in old) + ".",
+            "Superseded (still loadable and verifiable when installed or downloaded; `generate` checks a regenerated "
+            'copy against its lock, which v2 passes (`reset = "conditioned"` in its recipe) and v1 does not): '
+            + ", ".join(f"`{r.id}` (by `{r.superseded_by}`)" for r in old)
+            + ".",
         ]
     return "\n".join(lines)
 

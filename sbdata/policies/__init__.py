@@ -19,6 +19,8 @@ POLICIES = {
     "constant": "fixed native setpoints water_k, air_k (K)",
     "sac": "the trained SAC behaviour policy (policies/sac-sb1-summer-v1), deterministic",
     "sac-stochastic": "the same SAC policy, sampling its squashed Gaussian (seeded)",
+    "floor": "the scenario's searched energy floor (`sbdata floor-search`): 24 hourly setpoint pairs, the cheapest "
+    "found with comfort no worse than the schedule's",
 }
 """Stable policy names and what they do; `noisy` and `mixture` wrap these (see `make_policy`)."""
 
@@ -31,10 +33,12 @@ def make_policy(
     water_k: float | None = None,
     air_k: float | None = None,
     noise_sigma: float | None = None,
+    config=None,
 ) -> Policy:
     """The policy `name`, optionally with Gaussian action noise `noise_sigma` (seeded by `seed`).
 
-    Raises `ValueError` naming the known policies for an unknown name, and for missing or stray options.
+    `config` (an `EnvConfig`) names the scenario whose searched floor "floor" runs. Raises `ValueError`
+    naming the known policies for an unknown name, and for missing or stray options.
     """
     bounds = bounds or Bounds()
     if name not in POLICIES:
@@ -49,6 +53,8 @@ def make_policy(
         base = min_action(bounds)
     elif name == "random":
         base = random_uniform(seed)
+    elif name == "floor":
+        base = floor_policy(config, bounds)
     elif name in ("sac", "sac-stochastic"):
         from sbdata.policies.sac import sac_policy
 
@@ -60,6 +66,18 @@ def make_policy(
     if noise_sigma is None:
         return base
     return noisy(base, noise_sigma, seed + 1)
+
+
+def floor_policy(config, bounds: Bounds) -> Policy:
+    """The constrained searched floor of `config`'s scenario as an hourly policy for `bounds`."""
+    from sbdata.floor_search import hourly_policy, load_floors
+
+    floors = None if config is None else load_floors(config)
+    if floors is None:
+        where = "no scenario given" if config is None else f"none searched for {config.resolve().name} as configured"
+        raise ValueError(f"policy 'floor' needs a searched floor ({where}): run `sbdata floor-search SCENARIO`")
+    found = floors["constrained"]
+    return hourly_policy(found["water_k"], found["air_k"], bounds)
 
 
 __all__ = ["POLICIES", "Bounds", "Policy", "make_policy", "mixture", "noisy", "random_uniform"]

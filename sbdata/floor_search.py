@@ -1,0 +1,241 @@
+"""The searched energy floor: the cheapest open-loop setpoint schedule CMA-ES finds for a scenario's day.
+
+A candidate is 24 hourly (water, air) setpoint pairs, piecewise constant by local hour, as actions in
+[-1, 1] (48 numbers). CMA-ES (the `cma` package) minimises the evaluation day's true cost at zone
+fidelity, a whole population per generation in one vector env. Two floors:
+- unconstrained: the cost alone;
+- constrained: the cost, with comfort violations (% of occupied zone-steps) no worse than the
+  schedule's on the same day; a candidate above that limit pays `PENALTY_USD_PER_PCT` per point.
+min-action, the schedule and the best constant setpoints of `sbdata.floor.best_constant` are injected
+into the first generation, so the search returns nothing worse than them: where min-action is the
+floor, the search finds it. The winners are then confirmed at grid fidelity (`confirm_on_grid`).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from sbdata.env import EnvConfig
+from sbdata.evaluate import DayTotals, run_episodes
+from sbdata.policies import Bounds, Policy
+from sbdata.policies.rules import OCCUPIED_K, SETBACK_K, TIME_ZONE
+from sbdata.sim.clock import local_fields
+
+HOURS = 24
+PENALTY_USD_PER_PCT = 100.0  # per percentage point of comfort violation above the limit
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """CMA-ES settings: one run per step size in `sigmas`, each of `generations`, each from the best
+    candidate so far (a broad search, then a local one). popsize None: cma's default, 4 + 3 ln(48) = 15."""
+
+    generations: int = 150
+    popsize: int | None = None
+    sigmas: tuple[float, ...] = (0.4, 0.1)
+    seed: int = 1
+
+
+def hourly_policy(water_k: np.ndarray, air_k: np.ndarray, bounds: Bounds) -> Policy:
+    """The same (24,) hourly native setpoints (K) every day, by US/Pacific local hour, as actions for `bounds`."""
+    actions = bounds.to_action(np.asarray(water_k, np.float64), np.asarray(air_k, np.float64))  # (24, 2)
+
+    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+        return actions[local_fields(np.asarray(t_utc, np.float64), TIME_ZONE)["hour"]]
+
+    return policy
+
+
+def _batched(candidates: np.ndarray) -> Policy:
+    """One hourly schedule per building: candidates (B, 24, 2) in [-1, 1]."""
+
+    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+        hour = local_fields(np.asarray(t_utc, np.float64), TIME_ZONE)["hour"]
+        return candidates[np.arange(len(candidates)), hour]
+
+    return policy
+
+
+def to_native(x: np.ndarray, bounds: Bounds) -> tuple[np.ndarray, np.ndarray]:
+    """Hourly native (water, air) setpoints (K) of a candidate (48,) of actions."""
+    a = np.clip(np.asarray(x, np.float64).reshape(HOURS, 2), -1.0, 1.0)
+    w0, w1 = bounds.water_k
+    a0, a1 = bounds.air_k
+    return w0 + (a[:, 0] + 1.0) * 0.5 * (w1 - w0), a0 + (a[:, 1] + 1.0) * 0.5 * (a1 - a0)
+
+
+def evaluate_candidates(config: EnvConfig, xs: np.ndarray, seed: int) -> list[DayTotals]:
+    """Each candidate's day on occupancy seed `seed`, all side by side in one vector env."""
+    candidates = np.clip(np.asarray(xs, np.float64).reshape(len(xs), HOURS, 2), -1.0, 1.0)
+    return run_episodes(config, _batched(candidates), [seed] * len(candidates))
+
+
+def _start_points(config: EnvConfig, bounds: Bounds) -> dict[str, np.ndarray]:
+    from sbdata.floor import best_constant_setpoints
+
+    hour = np.arange(HOURS)
+    on = (hour >= 6) & (hour < 19)  # the schedule's comfort hours (the scenarios' days are weekdays)
+    water, air = best_constant_setpoints(config)
+    points = {
+        "min-action": np.full(2 * HOURS, -1.0),
+        "best-constant": bounds.to_action(np.full(HOURS, water), np.full(HOURS, air)).ravel(),
+        "schedule": bounds.to_action(
+            np.where(on, OCCUPIED_K[0], SETBACK_K[0]), np.where(on, OCCUPIED_K[1], SETBACK_K[1])
+        ).ravel(),
+    }
+    return points
+
+
+def search_floor(
+    config: EnvConfig,
+    comfort_limit_pct: float | None,
+    settings: SearchSettings = SearchSettings(),
+    progress: bool = False,
+) -> dict:
+    """The cheapest hourly schedule CMA-ES finds (with comfort <= `comfort_limit_pct` when given).
+
+    Returns the winner (hourly native setpoints, its day's totals), the injected start points' days,
+    and the search's settings and history (best objective per generation, over all runs).
+    """
+    import cma
+
+    sc = config.resolve()
+    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+    seed = sc.evaluation_seed
+
+    def objective(day: DayTotals) -> float:
+        over = 0.0 if comfort_limit_pct is None else max(0.0, day.comfort_violation_pct - comfort_limit_pct)
+        return day.total_cost_usd + PENALTY_USD_PER_PCT * over
+
+    starts = _start_points(config, bounds)
+    start_days = dict(zip(starts, evaluate_candidates(config, np.stack(list(starts.values())), seed), strict=True))
+    first = min(starts, key=lambda k: objective(start_days[k]))
+    best_x, best_f = starts[first].copy(), objective(start_days[first])
+    history = []
+    label = "constrained" if comfort_limit_pct is not None else "unconstrained"
+    total = settings.generations * len(settings.sigmas)
+    bar = tqdm(total=total, disable=not progress, file=sys.stderr, unit="gen", desc=f"floor {label}")
+    evaluations = 0
+    for run, sigma in enumerate(settings.sigmas):
+        options = {"bounds": [-1.0, 1.0], "seed": settings.seed + run, "verbose": -9, "maxiter": settings.generations}
+        if settings.popsize is not None:
+            options["popsize"] = settings.popsize
+        es = cma.CMAEvolutionStrategy(np.clip(best_x, -0.999, 0.999), sigma, options)
+        injected = run > 0
+        while not es.stop():
+            xs = es.ask()
+            if not injected:  # the start points compete in the first generation
+                xs[: len(starts)] = [np.clip(x, -1.0, 1.0) for x in starts.values()]
+                injected = True
+            fs = [objective(d) for d in evaluate_candidates(config, np.stack(xs), seed)]
+            es.tell(xs, fs)
+            i = int(np.argmin(fs))
+            if fs[i] < best_f:
+                best_x, best_f = np.clip(np.asarray(xs[i], np.float64), -1.0, 1.0), fs[i]
+            history.append(best_f)
+            bar.update(1)
+            bar.set_postfix_str(f"${best_f:.2f}")
+        evaluations += int(es.countevals)
+    bar.close()
+    water, air = to_native(best_x, bounds)
+    day = evaluate_candidates(config, best_x[None], seed)[0]
+    return {
+        "kind": label,
+        "comfort_limit_pct": comfort_limit_pct,
+        "water_k": water.tolist(),
+        "air_k": air.tolist(),
+        "day": day.to_dict(),
+        "objective": objective(day),
+        "feasible": comfort_limit_pct is None or day.comfort_violation_pct <= comfort_limit_pct + 1e-9,
+        "start_points": {k: d.to_dict() for k, d in start_days.items()},
+        "settings": asdict(settings),
+        "generations": len(history),
+        "evaluations": evaluations,
+        "history": history,
+    }
+
+
+def scenario_digest(config: EnvConfig) -> str:
+    """Names what a floor was searched on: the scenario's settings and its zone network's bytes."""
+    import hashlib
+    import json
+
+    from sbdata.scenarios import zone_params_path
+
+    sc = config.resolve()
+    params = zone_params_path(sc)
+    text = json.dumps(
+        [asdict(sc), config.physics, params.read_bytes().hex() if params else None], sort_keys=True, default=str
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def floor_path(config: EnvConfig, base=None):
+    """Where the searched floors of `config`'s scenario are (the cache first, then the package's data)."""
+    from sbdata.scenarios import DATA_DIR, cache_dir
+
+    name = f"{config.resolve().name}-{scenario_digest(config)}.json"
+    if base is not None:
+        return base / "floor" / name
+    for folder in (cache_dir() / "floor", DATA_DIR / "floor"):
+        if (folder / name).exists():
+            return folder / name
+    return None
+
+
+def load_floors(config: EnvConfig) -> dict | None:
+    """The searched floors of `config`'s building and day, or None when none was searched for it."""
+    from sbdata.jsonfiles import read_json
+
+    path = floor_path(config)
+    return None if path is None else read_json(path, "searched floor")
+
+
+def confirm_on_grid(config: EnvConfig, found: dict) -> dict:
+    """The searched schedule's day at grid fidelity, beside min-action and the schedule there."""
+    from dataclasses import replace
+
+    from sbdata.references import rule_policy
+
+    grid = replace(config, fidelity="grid")
+    sc = grid.resolve()
+    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+    seed = sc.evaluation_seed
+    days = {
+        "searched": run_episodes(grid, hourly_policy(found["water_k"], found["air_k"], bounds), [seed])[0],
+        "min-action": run_episodes(grid, rule_policy("min-action", grid), [seed])[0],
+        "schedule": run_episodes(grid, rule_policy("schedule", grid), [seed])[0],
+    }
+    return {k: d.to_dict() for k, d in days.items()}
+
+
+def run_floor_search(config: EnvConfig, out_base, settings: SearchSettings = SearchSettings(), grid: bool = True,
+                     progress: bool = False) -> dict:  # fmt: skip
+    """Both searched floors of `config`'s scenario (the comfort limit: the schedule's day), confirmed at grid
+    fidelity when `grid`; written to `out_base/floor/<scenario>-<digest>.json`. Returns what it wrote."""
+    from sbdata import __version__
+    from sbdata.jsonfiles import write_json
+    from sbdata.references import rule_policy
+
+    sc = config.resolve()
+    schedule = run_episodes(config, rule_policy("schedule", config), [sc.evaluation_seed])[0]
+    result = {
+        "scenario": sc.name,
+        "digest": scenario_digest(config),
+        "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}",
+        "schedule": schedule.to_dict(),
+        "unconstrained": search_floor(config, None, settings, progress),
+        "constrained": search_floor(config, schedule.comfort_violation_pct, settings, progress),
+        "sbdata_version": __version__,
+    }
+    if grid:
+        for kind in ("unconstrained", "constrained"):
+            result[kind]["grid"] = confirm_on_grid(config, result[kind])
+    path = floor_path(config, out_base)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, result)
+    return result
