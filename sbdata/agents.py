@@ -4,6 +4,7 @@ folders and Python callables.
 `load_agent(spec, config)` reads what `spec` names and returns an `Agent` whose `act(obs (B, F))`
 gives actions (B, 2), checked: the right shape, finite, within [-1, 1]. A spec is
 - a built-in policy name (`schedule`, `min-action`, `random`, `sac`, ...; `sbdata.policies.POLICIES`);
+  `random` and `sac-stochastic` sample (seeded, so reproducibly), every other agent is deterministic;
 - a d3rlpy file (`*.d3`, `algo.save(...)`), run with its deterministic `predict`;
 - a stable-baselines3 file (`*.zip`, `model.save(...)`), run with `predict(obs, deterministic=True)`;
 - a policy folder (`policies/<name>/` with a `card.json`, or just its name), checked against its card;
@@ -105,8 +106,13 @@ def _existing(path: Path) -> Path:
 
 
 def _rule(name: str, config: EnvConfig) -> Agent:
+    """A built-in policy; the SAC ones carry their checkpoint's path and sha256 (from its card)."""
+    from sbdata.policies.sac import DEFAULT_SAC
     from sbdata.references import rule_policy
 
+    if name.startswith("sac"):
+        card, checkpoint = read_card(DEFAULT_SAC)
+        return Agent(name, "policy-dir", name, str(checkpoint), card["sha256"], rule_policy(name, config))
     return Agent(spec=name, kind="rule", name=name, path=None, sha256=None, act=rule_policy(name, config))
 
 

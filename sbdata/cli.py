@@ -192,6 +192,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_env_arguments(fl)
     fl.add_argument("--json", action="store_true", help="print the result as JSON")
+    fs = commands.add_parser(
+        "floor-search",
+        help="search a scenario's energy floor with CMA-ES (24 hourly setpoint pairs), confirmed at grid fidelity",
+        description=(
+            "Search the cheapest open-loop schedule of 24 hourly (water, air) setpoint pairs for the scenario's "
+            "evaluation day with CMA-ES at zone fidelity (a broad run, step size 0.4, then a local one, 0.1): once on "
+            "cost alone, once with comfort violations no "
+            "worse than the schedule's. min-action, the schedule and the best constant setpoints start the search, "
+            "so it returns nothing worse. Both winners are rerun at grid fidelity beside min-action and the "
+            "schedule. Writes floor/<scenario>-<digest>.json, which `sbdata floor`, the references and the "
+            "'floor' policy read."
+        ),
+        formatter_class=_HelpFormatter,
+    )
+    add_env_arguments(fs)
+    fs.add_argument(
+        "--generations", type=_positive_int, default=150, metavar="N", help="CMA-ES generations per step size"
+    )
+    fs.add_argument("--popsize", type=_positive_int, metavar="N", help="CMA-ES population (default: cma's, 15)")
+    fs.add_argument("--seed", type=_non_negative_int, default=1, metavar="N", help="CMA-ES seed")
+    fs.add_argument("--no-grid", action="store_true", help="skip the grid-fidelity confirmation")
+    fs.add_argument("--out", metavar="DIR", help="where floor/ goes (default: the cache, ~/.cache/sbdata)")
     fz = commands.add_parser(
         "fit-zone",
         help="fit the zone fidelity of a scenario's plan to grid-fidelity runs (takes about half an hour)",
@@ -210,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
+    fz.add_argument("--plan-scale", type=_number, metavar="S", help="linear scale of the generated plan (default 1.0)")
     ev = commands.add_parser(
         "evaluate",
         help="score any agent on a scenario's evaluation day and held-out days, and write its record",
@@ -364,7 +387,7 @@ def simulate(args: argparse.Namespace) -> int:
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     """The environment options shared by commands that run episodes."""
-    parser.add_argument("--scenario", default="sb1-summer", help="scenario name (sb1-summer, sb1-winter)")
+    parser.add_argument("--scenario", default="sb1-summer", help="scenario name (sb1-summer, sb1-winter, sb1-shoulder)")
     parser.add_argument("--fidelity", choices=("zone", "grid"), default="zone", help="thermal model")
     parser.add_argument("--physics", choices=("sbsim", "corrected"), help="physics preset (default: the scenario's)")
     parser.add_argument(
@@ -378,6 +401,12 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and a fit-zone",
     )
+    parser.add_argument(
+        "--reset",
+        choices=("operational", "conditioned"),
+        help="the calibrated reset field: two weeks of the building's own operation (default), or sbdata 0.1's "
+        "conditioned spin-up (which matches the paper's floor but stores implausible heat)",
+    )
 
 
 def env_config(args: argparse.Namespace):
@@ -388,6 +417,7 @@ def env_config(args: argparse.Namespace):
         fidelity=args.fidelity,
         physics=args.physics,
         calibrated=False if args.uncalibrated else None,
+        reset=args.reset,
         plan_scale=args.plan_scale,
     )
 
@@ -406,7 +436,38 @@ def floor(args: argparse.Namespace) -> int:
     print()
     print(format_floor(result))
     print()
-    print(f"floor: ${result['floor_usd_per_day']:.2f}/day. {result['note']}.")
+    print(f"floor ({result['floor_row']}): ${result['floor_usd_per_day']:.2f}/day. {result['note']}.")
+    if result["searched"] is None:
+        print(
+            f"no searched floor for this building and day: min-action stands in (`sbdata floor-search {args.scenario}`)"
+        )
+    for row in result["beats_the_floor"]:
+        print(f"warning: {row} costs less than the floor with comfort held: the floor search missed it")
+    return 0
+
+
+def floor_search(args: argparse.Namespace) -> int:
+    from sbdata.floor_search import SearchSettings, run_floor_search
+    from sbdata.scenarios import cache_dir
+
+    config = env_config(args)
+    if config.fidelity != "zone":
+        raise ValueError("floor-search searches at zone fidelity and confirms at grid: leave out --fidelity")
+    settings = SearchSettings(generations=args.generations, popsize=args.popsize, seed=args.seed)
+    result = run_floor_search(
+        config, Path(args.out) if args.out else cache_dir(), settings, grid=not args.no_grid, progress=True
+    )
+    for kind in ("unconstrained", "constrained"):
+        r = result[kind]
+        d = r["day"]
+        line = f"{kind}: ${d['total_cost_usd']:.2f}/day, comfort {d['comfort_violation_pct']:.2f}% (zone fidelity)"
+        if "grid" in r:
+            g = r["grid"]
+            line += (
+                f"; grid ${g['searched']['total_cost_usd']:.2f} (min-action ${g['min-action']['total_cost_usd']:.2f}, "
+                f"schedule ${g['schedule']['total_cost_usd']:.2f})"
+            )
+        print(line)
     return 0
 
 
@@ -414,7 +475,10 @@ def fit_zone(args: argparse.Namespace) -> int:
     from sbdata.fit_zone import run_fit
     from sbdata.scenarios import cache_dir, get_scenario
 
-    scenarios = [get_scenario(name, calibrated=False if args.uncalibrated else True) for name in args.scenarios]
+    changes = {"calibrated": not args.uncalibrated}
+    if args.plan_scale is not None:
+        changes["plan_scale"] = args.plan_scale
+    scenarios = [get_scenario(name, **changes) for name in args.scenarios]
     out = Path(args.out) if args.out else cache_dir()
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))
@@ -430,13 +494,18 @@ def evaluate(args: argparse.Namespace) -> int:
     from sbdata.jsonfiles import write_json
 
     config = replace(env_config(args), observation=args.observation)
+    if args.out is not None:
+        if Path(args.out).is_dir():
+            raise ValueError(
+                f"--out {args.out!r} is a directory: give the record's file name, e.g. {args.out}/agent.json"
+            )
+        if not Path(args.out).resolve().parent.is_dir():
+            raise ValueError(f"cannot write --out {args.out!r}: its directory does not exist")
     n_features = EnvCore(config, batch=1).observation_space.shape[0]
-    if args.out is not None and not Path(args.out).resolve().parent.is_dir():
-        raise ValueError(f"cannot write --out {args.out!r}: its directory does not exist")
     agent = load_agent(args.policy, config, n_features)
     if args.name:
         agent.name = args.name
-    record = evaluate_agent(agent, config, args.held_out)
+    record = evaluate_agent(agent, config, args.held_out, progress=sys.stderr.isatty())
     out = Path(args.out) if args.out else Path("runs") / "evaluate" / f"{record['run']['run_id']}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     write_json(out, record)
@@ -470,6 +539,8 @@ def main(argv: list[str] | None = None) -> int:
             status = floor(args)
         elif args.command == "fit-zone":
             status = fit_zone(args)
+        elif args.command == "floor-search":
+            status = floor_search(args)
         elif args.command == "evaluate":
             status = evaluate(args)
         elif args.command == "datasets":

@@ -88,6 +88,7 @@ class EnvConfig:
     days: int | None = None
     start: str | None = None
     calibrated: bool | None = None
+    reset: str | None = None
     plan_scale: float | None = None
     water_bounds_k: tuple[float, float] | None = None
     air_bounds_k: tuple[float, float] | None = None
@@ -105,6 +106,7 @@ class EnvConfig:
             ("days", "days"),
             ("start", "start_local"),
             ("calibrated", "calibrated"),
+            ("reset", "reset"),
             ("plan_scale", "plan_scale"),
             ("physics", "physics"),
             ("water_bounds_k", "water_bounds_k"),
@@ -113,6 +115,11 @@ class EnvConfig:
             value = getattr(self, key)
             if value is not None:
                 changes[field_name] = tuple(float(v) for v in value) if key.endswith("bounds_k") else value
+        scale = self.plan_scale
+        if scale is not None and (
+            isinstance(scale, bool) or not isinstance(scale, int | float) or not (np.isfinite(scale) and scale > 0)
+        ):
+            raise ScenarioError(f"plan_scale must be a positive finite number, got {scale!r}")
         sc = get_scenario(self.scenario, **changes)
         if isinstance(sc.days, bool) or not isinstance(sc.days, int) or sc.days < 1:
             raise ScenarioError(f"days must be a whole number >= 1, got {sc.days!r}")
@@ -149,7 +156,13 @@ def make_config(**kwargs) -> EnvConfig:
         raise ScenarioError(f"unknown environment keywords {unknown}: allowed are {sorted(names)}")
     for key in ("reward_weights", "reward_weights_unoccupied"):
         if kwargs.get(key) is not None:
-            kwargs[key] = tuple(float(w) for w in kwargs[key])
+            try:
+                weights = tuple(float(w) for w in kwargs[key])
+            except (TypeError, ValueError) as exc:
+                raise ScenarioError(f"{key} must be three numbers, got {kwargs[key]!r}") from exc
+            if len(weights) != 3 or not all(np.isfinite(weights)) or min(weights) < 0 or sum(weights) <= 0:
+                raise ScenarioError(f"{key} must be three finite numbers >= 0 with a positive sum, got {kwargs[key]!r}")
+            kwargs[key] = weights
     return EnvConfig(**kwargs)
 
 

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from dataclasses import asdict
 from pathlib import Path
 
 import jsonschema
+from tqdm import tqdm
 
 import sbdata
 from sbdata.agents import Agent, checked_actions
@@ -29,7 +31,7 @@ HELD_OUT = 10
 SCHEMA = Path(__file__).resolve().parents[1] / "eval" / "record.schema.json"
 
 
-def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT) -> dict:
+def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, progress: bool = False) -> dict:
     """The agent's record: evaluation-day and held-out metrics, each against its own reference days."""
     scenario = config.resolve()
     seeds = [scenario.evaluation_seed, *held_out_seeds(n_held_out)]
@@ -39,8 +41,13 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT) 
         step["k"] += 1
         return checked_actions(agent.spec, agent.act(obs, t_utc), len(obs), step["k"] - 1)
 
+    if progress:
+        print(f"running {agent.spec} on {len(seeds)} days ({measured_on(config)})...", file=sys.stderr)
     days = run_episodes(config, policy, seeds)
-    references = [reference_days(config, day.seed) for day in days]
+    references = [
+        reference_days(config, day.seed)
+        for day in tqdm(days, disable=not progress, file=sys.stderr, unit="day", desc="reference days")
+    ]
     scored_days = [
         {**scored(day.to_dict(), ref), "seed": day.seed, "floor_usd": ref["floor"]["total_cost_usd"]}
         for day, ref in zip(days, references, strict=True)
@@ -48,7 +55,7 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT) 
     evaluation_day, held = scored_days[0], scored_days[1:]
     reference = references[0]
     env = {k: v for k, v in asdict(config).items() if k != "scenario"}
-    identity = json.dumps([agent.spec, agent.sha256, scenario.name, env], sort_keys=True, default=str)
+    identity = json.dumps([agent.spec, agent.sha256, scenario.name, env, n_held_out], sort_keys=True, default=str)
     record = {
         "kind": "evaluation",
         "run": {
@@ -78,6 +85,7 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT) 
             "floor_usd": reference["floor"]["total_cost_usd"],
             "schedule_usd": reference["schedule"]["total_cost_usd"],
             "random_usd": reference["random"]["total_cost_usd"],
+            "floor_policy": reference["floor_policy"],
             "measured_on": measured_on(config),
         },
         "sbdata_version": sbdata.__version__,
@@ -108,14 +116,22 @@ def format_record(record: dict) -> str:
     cost = h["total_cost_usd"]
     ci = f" ± {cost['ci95']:.2f}" if cost["ci95"] is not None else ""
     score = "n/a" if d["normalised_score"] is None else f"{d['normalised_score']:.1f}"
+    warning = []
+    if min(s["schedule_usd"], s["random_usd"]) < s["floor_usd"]:
+        warning = [
+            f"warning: the floor here ({s['floor_policy']}) is not the cheapest policy (the schedule or random actions "
+            "cost less): search one with `sbdata floor-search` before reading gaps and scores"
+        ]
     return "\n".join(
-        [
+        warning
+        + [
             f"agent {record['policy']['spec']} ({record['policy']['kind']}), measured on {s['measured_on']}",
             f"evaluation day (occupancy seed {d['seed']}): ${d['total_cost_usd']:.2f} = electricity "
             f"${d['electricity_cost_usd']:.2f} (fans ${d['fans_cost_usd']:.2f}, AHU ${d['ahu_thermal_cost_usd']:.2f}, "
             f"pump ${d['pump_cost_usd']:.2f}) + gas ${d['gas_cost_usd']:.2f}; {d['co2_kg']:.1f} kg CO2; "
             f"comfort violations {d['comfort_violation_pct']:.1f}% of occupied zone-steps",
-            f"  floor ${s['floor_usd']:.2f}, schedule ${s['schedule_usd']:.2f}, random ${s['random_usd']:.2f} "
+            f"  floor ({s['floor_policy']}) ${s['floor_usd']:.2f}, schedule ${s['schedule_usd']:.2f}, "
+            f"random ${s['random_usd']:.2f} "
             f"(same day): gap to floor {d['gap_to_floor_usd']:+.2f} USD ({d['gap_to_floor_pct']:+.2f}%), "
             f"normalised score {score} (0 random, 100 floor)",
             f"held-out days ({len(h['seeds'])} occupancy seeds from {h['seeds'][0]}): ${cost['mean']:.2f}{ci} "

@@ -107,7 +107,7 @@ def test_time_adaptive_reward_weights_apply_only_when_nobody_is_in(tiny_env):
         want = r0 if occupied else -(0.7 * info["C2"] + 0.3 * info["C3"])
         assert r1 == pytest.approx(want, rel=1e-12, abs=1e-15)
     assert seen == {True, False}
-    with pytest.raises(ScenarioError, match="unoccupied reward weights"):
+    with pytest.raises(ScenarioError, match="reward_weights_unoccupied must be three finite numbers"):
         SB1Env(reward_weights_unoccupied=(0.0, -1.0, 0.3), **tiny_env)
 
 
@@ -212,5 +212,5 @@ def test_water_below_outside_raises_or_clips(tiny_env):
 
 def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
     monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))
-    with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer`"):
+    with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer --uncalibrated"):
         SB1Env(plan_scale=0.2, calibrated=False)

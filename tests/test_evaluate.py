@@ -166,7 +166,7 @@ def test_evaluated_agents_join_a_leaderboard(tiny_env, tmp_path, capsys):
     assert len(agents) == 1 and agents[0]["held_out_total_cost_usd"]["n"] == 2
     assert {e["method"] for e in board["entries"] if e["algorithm"] == "rule" and "deterministic_cost_usd" in e} == {
         "schedule",
-        "min-action (floor)",
+        "floor (min-action)",
         "random",
     }
     md = (tmp_path / "board" / "leaderboard.md").read_text()
@@ -174,3 +174,23 @@ def test_evaluated_agents_join_a_leaderboard(tiny_env, tmp_path, capsys):
     np.testing.assert_allclose(
         agents[0]["total_cost_usd"]["mean"], json.loads(record_path.read_text())["summary"]["schedule_usd"]
     )
+
+
+def test_added_records_are_keyed_by_run_and_say_what_they_were_measured_on(tiny_env, tmp_path, capsys):
+    evaluate(capsys, "schedule", tmp_path / "a.json", "--name", "mine")
+    evaluate(capsys, "min-action", tmp_path / "b.json", "--name", "mine")  # another agent under the same name
+    results = tmp_path / "study"
+    (results / "records").mkdir(parents=True)
+    (results / "study.json").write_text(json.dumps({"name": "mine", "spec_sha256": "a" * 64}))
+    report(results, tmp_path / "board", extra_records=[tmp_path / "a.json", tmp_path / "b.json"])
+    board = json.loads((tmp_path / "board" / "leaderboard.json").read_text())
+    agents = [e for e in board["entries"] if e.get("kind") == "evaluation"]
+    assert len(agents) == 2 and all(e["seeds"] == [0] for e in agents)
+    assert {e["measured_on"] for e in board["entries"]} == {
+        "zone fidelity, uncalibrated, uniform 294 K, plan scale 0.15"
+    }
+    with pytest.raises(ValueError, match="already holds"):
+        report(results, tmp_path / "again", extra_records=[tmp_path / "a.json", tmp_path / "a.json"])
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(ValueError, match="cannot be added"):
+        report(results, tmp_path / "again", extra_records=[tmp_path / "bad.json"])

@@ -184,8 +184,9 @@ def test_superseded_ids_say_so(monkeypatch, tmp_path):
     monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))
     recipe = sd.get_recipe("sbdata/sb1-summer/schedule-v1")
     assert recipe.superseded_by == "sbdata/sb1-summer/schedule-v2"
+    assert sd.get_recipe("sbdata/sb1-summer/schedule-v2").superseded_by == "sbdata/sb1-summer/schedule-v3"
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(DatasetError, match="superseded by sbdata/sb1-summer/schedule-v2"):
-        sd.generate(recipe)
-    assert not list(tmp_path.iterdir()), "nothing written"
+        sd.generate(recipe)  # v1 lacks v2's metadata: its lock check fails, and the error says why
+    assert not (tmp_path / "sbdata").exists(), "nothing installed"
     assert sbdata.__version__ != "0.1.0"

@@ -60,6 +60,9 @@ class CountingBar:
         self.n += k
         CountingBar.updates.append(len(list((CountingBar.out / "records").glob("*.json"))))
 
+    def set_postfix_str(self, *args, **kwargs) -> None:
+        pass
+
     def close(self) -> None:
         pass
 
@@ -346,3 +349,128 @@ def test_the_readme_main_job_writes_only_ignored_paths():
         if ignored.returncode == 128:
             pytest.skip("not a git checkout")
         assert ignored.returncode == 0, f"the README's main job writes {path}, which git tracks"
+
+
+# --- found in review ------------------------------------------------------------------------------
+
+
+def test_a_killed_worker_fails_its_run_instead_of_hanging_the_study(tiny_datasets, tmp_path):
+    import multiprocessing
+    import threading
+
+    spec = write(tmp_path, SLOW_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = "empty"').replace(
+        "seeds = [0, 1, 2, 3]", "seeds = [0]"))  # fmt: skip
+    out = tmp_path / "out"
+    killed = []
+
+    def kill_one() -> None:
+        deadline = time.time() + 180
+        while time.time() < deadline and not list(out.glob("runs/*/metrics.jsonl")):
+            time.sleep(0.2)
+        children = multiprocessing.active_children()
+        if children:
+            os.kill(children[0].pid, signal.SIGKILL)
+            killed.append(children[0].pid)
+
+    threading.Thread(target=kill_one, daemon=True).start()
+    result = run_study(spec, out, workers=2, progress=False)
+    assert killed, "no worker was running to kill"
+    assert result["runs"] == 2 and result["done"] + len(result["failed"]) == 2  # ended: retried or reported
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda s: s.replace("seeds = [0, 1]", "seeds = [0, 0]"), "appears twice"),
+        (lambda s: s.replace("seeds = [0, 1]", "seeds = 3"), "seeds must be a non-empty list"),
+        (lambda s: s.replace("total = 300", "total = 0"), "non-empty dataset mix"),
+        (lambda s: s.replace('"schedule:288", "empty"', '"schedule:2000"'), "holds 864 transitions"),
+        (lambda s: s.replace('["schedule:288", "empty"]', "[]"), "empty list"),
+        (lambda s: s.replace('"schedule:288", "empty"', "5"), "a mix must be a string"),
+        (lambda s: s.replace("calibrated = false", "calibrated = false\nreward_weights = [1, 2]"), "three"),
+        (lambda s: s.replace("plan_scale = 0.15", 'plan_scale = "x"'), "plan_scale must be a positive"),
+    ],
+)
+def test_more_spec_mistakes_are_caught_before_anything_is_written(tiny_datasets, tmp_path, edit, message):
+    from sbdata.study.spec import read_spec
+
+    text = edit(TINY_SPEC).replace('buffer = ["schedule:288", "empty"]\n', 'buffer = ["schedule:288", "empty"]\n')
+    with pytest.raises(StudySpecError, match=message):
+        read_spec(write(tmp_path, text))
+
+
+def test_run_ids_of_the_committed_studies_are_unchanged(monkeypatch):
+    from sbdata.datasets.recipes import REPO_CATALOGUE
+    from sbdata.study.spec import read_spec
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))
+    ids = {r.run_id for r in read_spec(ROOT / "eval" / "default.toml").runs()}
+    committed = {p.stem for p in (ROOT / "eval" / "default" / "records").glob("*.json")}
+    assert ids == committed
+
+
+def test_a_buffer_from_another_building_is_refused(tiny_datasets, tmp_path):
+    from sbdata.train.buffers import BufferSpecError, check_sources, parse_mix
+    from sbdata.train.common import eval_config
+
+    with pytest.raises(BufferSpecError, match="recorded in another env .*plan_scale"):
+        check_sources(parse_mix("schedule:288", "sb1-summer"), eval_config("sb1-summer", {}))
+    check_sources(parse_mix("schedule:288", "sb1-summer"), eval_config("sb1-summer", dict(TINY)))
+
+
+def test_relabelled_rewards_are_what_the_env_gives(tiny_datasets):
+    from sbdata.env import make_config
+    from sbdata.evaluate import run_episodes  # noqa: F401 - the env under other weights, below
+    from sbdata.train.buffers import parse_mix, select
+
+    weights = (0.05, 0.55, 0.40)
+    piece = select(parse_mix("schedule:288", "sb1-summer"), 0, reward_weights=weights)[0]
+    from sbdata.datasets.generate import rollout
+    from sbdata.datasets.recipes import get_recipe
+
+    recipe = get_recipe("sbdata/sb1-summer/schedule-v1")
+    other = rollout(type(recipe)(**{**recipe.__dict__, "env": {**recipe.env, "reward_weights": list(weights)}}))
+    i = int(np.flatnonzero(other.seeds == piece.episode_seed)[0])
+    np.testing.assert_array_equal(piece.rewards, other.rewards[i, : len(piece.rewards)])
+    assert make_config(scenario="sb1-summer", reward_weights=weights, **TINY)
+
+
+def test_evaluate_names_the_sac_checkpoint(tiny_env, capsys):
+    from sbdata.agents import load_agent
+    from sbdata.env import make_config
+    from sbdata.policies.sac import read_card
+
+    agent = load_agent("sac", make_config(scenario="sb1-summer"), 53)
+    assert agent.kind == "policy-dir" and agent.sha256 == read_card("sac-sb1-summer-v1")[0]["sha256"]
+
+
+def test_a_broken_recipe_elsewhere_does_not_break_this_one(one_dataset, tmp_path):
+    (tmp_path / "catalogue" / "sb1-summer" / "zzz-v1.toml").write_text('id = "broken')
+    assert sd.verify(one_dataset) == []
+
+
+def test_versions_are_not_in_the_locked_bytes_and_a_failed_check_keeps_the_copy(one_dataset, monkeypatch):
+    import sbdata
+    import sbdata.datasets.store as store
+
+    monkeypatch.setattr(sbdata, "__version__", "9.9.9")
+    sd.generate(sd.get_recipe(one_dataset), force=True)  # the next release regenerates the same bytes
+    monkeypatch.setattr(store, "file_digests", lambda folder: {})
+    with pytest.raises(sd.DatasetError, match="do not match the lock"):
+        sd.generate(sd.get_recipe(one_dataset), force=True)
+    monkeypatch.undo()
+    assert sd.verify(one_dataset) == []
+
+
+def test_a_checkpoint_swap_cut_short_is_recovered(tiny_datasets, tmp_path):
+    from sbdata.train.online import train_sac
+
+    from .test_train import sac_config
+
+    cfg = sac_config(iterations=2)
+    train_sac(cfg, tmp_path / "a")
+    (tmp_path / "a" / "checkpoint").rename(tmp_path / "a" / "checkpoint.tmp")  # killed between the renames
+    summary = train_sac(cfg, tmp_path / "a")
+    assert summary["iterations"] == 2 and (tmp_path / "a" / "checkpoint").exists()
+    metrics = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
+    assert [m["iteration"] for m in metrics] == [0, 1, 2], "resumed from the recovered checkpoint, not from 0"

@@ -83,12 +83,12 @@ def write(tmp_path: Path, text: str, name: str = "spec.toml") -> Path:
         (lambda s: s.replace("[budget]", "[budget]\nstop_when_converged = 1"), "must be true or false"),
     ],
 )
-def test_bad_specs_are_rejected_naming_the_key(tmp_path, edit, message):
+def test_bad_specs_are_rejected_naming_the_key(tiny_datasets, tmp_path, edit, message):
     with pytest.raises(StudySpecError, match=message):
         read_spec(write(tmp_path, edit(TINY_SPEC)))
 
 
-def test_grid_expansion(tmp_path):
+def test_grid_expansion(tiny_datasets, tmp_path):
     spec = read_spec(
         write(
             tmp_path,
@@ -113,8 +113,10 @@ def real_catalogue(monkeypatch):
 
 
 def test_methods_narrow_scenarios_and_override_the_budget(tmp_path, real_catalogue):
-    text = TINY_SPEC.replace('["sb1-summer"]', '["sb1-summer", "sb1-winter"]').replace(
-        'algorithm = "bc"', 'algorithm = "bc"\nscenarios = ["sb1-winter"]\nbudget = { offline_updates = 9 }'
+    text = (
+        TINY_SPEC.replace('["sb1-summer"]', '["sb1-summer", "sb1-winter"]')
+        .replace('algorithm = "bc"', 'algorithm = "bc"\nscenarios = ["sb1-winter"]\nbudget = { offline_updates = 9 }')
+        .replace("plan_scale = 0.15\ncalibrated = false\n", "")  # the real catalogue's datasets: full size
     )
     runs = read_spec(write(tmp_path, text)).runs()
     bc = [r for r in runs if r.algorithm == "bc"]
@@ -154,11 +156,14 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert {e["mix"] for e in sac} == {"schedule:288", "empty"}
     assert all(e["seeds"] == [0, 1] and e["total_cost_usd"]["n"] == 2 for e in sac)
     assert all(e["effective_gamma"] == pytest.approx(0.891) for e in sac)
-    assert {e["method"] for e in board["entries"]} >= {"schedule", "min-action (floor)", "random", "bc"}
+    assert {e["method"] for e in board["entries"]} >= {"schedule", "floor (min-action)", "random", "bc"}
     assert all(e["converged_seeds"] == 0 for e in sac), "two iterations cannot meet the convergence criterion"
     assert "| 0/2 |" in (tmp_path / "board" / "leaderboard.md").read_text()
-    assert len(summary["figures"]) == 5 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
-    assert "| sb1-summer | sac |" in (tmp_path / "board" / "leaderboard.md").read_text()
+    assert len(summary["figures"]) == 6 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
+    assert (
+        "| sb1-summer | zone fidelity, uncalibrated, uniform 294 K, plan scale 0.15 | sac |"
+        in (tmp_path / "board" / "leaderboard.md").read_text()
+    )
     # Table 2: schedule -> pre-filled -> empty -> floor, the two differences adding up to the whole gap.
     rows = {r["component"].split(" (")[0]: r for r in board["gap_decomposition"]["sb1-summer"]}
     pre, empty = (next(e for e in sac if e["mix"] == m)["total_cost_usd"]["mean"] for m in ("schedule:288", "empty"))
@@ -191,3 +196,66 @@ def test_ray_backend(tiny_datasets, tmp_path):
     spec = write(tmp_path, TINY_SPEC.replace("seeds = [0, 1]", "seeds = [0]"))
     result = run_study(spec, tmp_path / "ray", workers=2, backend="ray", progress=False)
     assert result["done"] == 3 and not result["failed"]
+
+
+def _record(method: str, mix: str, seed: int, cost: float, converged: bool = True) -> dict:
+    day = {
+        "total_cost_usd": cost,
+        "electricity_cost_usd": cost - 1.0,
+        "gas_cost_usd": 1.0,
+        "co2_kg": 10.0,
+        "comfort_violation_pct": 0.0,
+        "gap_to_floor_usd": cost - 100.0,
+        "gap_to_floor_pct": cost - 100.0,
+        "normalised_score": None,
+    }
+    return {
+        "run": {
+            "run_id": f"{method}-{seed}",
+            "method": method,
+            "algorithm": "sac",
+            "scenario": "sb1-winter",
+            "seed": seed,
+            "params": {"buffer": mix},
+            "env": {},
+            "budget": {"iterations": 600},
+        },
+        "status": "ok",
+        "effective_gamma": 0.891,
+        "summary": {
+            "converged": {"last_k": 5, **day},
+            "convergence": {"converged": converged, "criterion": "test"},
+            "best": day,
+            "last": day,
+            "floor_usd": 100.0,
+            "schedule_usd": 110.0,
+            "random_usd": 130.0,
+        },
+        "curve": [
+            {"iteration": 5 * i, "total_cost_usd": cost + 10 - i, "temperature": 0.5 / (i + 1)} for i in range(4)
+        ],
+        "datasets": {},
+        "sbdata_version": "test",
+    }
+
+
+def test_buffer_bias_statistics_and_figures(tmp_path):
+    import numpy as np
+    from scipy import stats
+
+    from sbdata.study.report import buffer_bias, figures, merge
+
+    empty = [105.0, 106.0, 104.5, 105.5, 106.5]
+    filled = [107.0, 108.0, 107.5, 106.5, 108.5]
+    records = [_record("sac-empty", "empty", s, c) for s, c in enumerate(empty)]
+    records += [_record("sac-1440", "schedule:1440", s, c, converged=s < 3) for s, c in enumerate(filled)]
+    entries = merge(records)
+    rows = buffer_bias(entries, records)["sb1-winter"]
+    assert len(rows) == 1
+    r = rows[0]
+    assert r["difference_usd"] == pytest.approx(np.mean(filled) - np.mean(empty))
+    assert r["p_value"] == pytest.approx(stats.ttest_ind(filled, empty, equal_var=False).pvalue)
+    assert r["ci95_usd"][0] < r["difference_usd"] < r["ci95_usd"][1] and r["ci95_usd"][0] > 0  # a real bias here
+    assert 0 < r["min_detectable_usd"] < r["difference_usd"] and r["converged"] == [3, 5]
+    paths = figures(entries, records, {}, tmp_path)
+    assert {p.name for p in paths} >= {"sb1-winter-demonstrations.png", "sb1-winter-learning-curves.png"}

@@ -201,3 +201,57 @@ def test_fourier_observations_take_a_prefilled_buffer(tiny_datasets, tmp_path):
     summary = train_sac(cfg, tmp_path / "f")
     assert summary["last"]["total_cost_usd"] > 0
     assert make_config(**cfg.env).observation == "fourier"
+
+
+def _buffer_episodes(run_dir) -> tuple[list, int | None]:
+    import pickle
+
+    with (run_dir / "checkpoint" / "state.pkl").open("rb") as f:
+        state = pickle.load(f)
+    return state["episodes"], state["demo_episodes"]
+
+
+def test_kept_demonstrations_are_never_evicted_and_resume_exactly(tiny_datasets, tmp_path, monkeypatch):
+    import numpy as np
+
+    kept = sac_config(buffer="schedule:300", buffer_capacity=700, keep_demonstrations=True, iterations=4)
+    train_sac(kept, tmp_path / "kept")
+    episodes, demo_episodes = _buffer_episodes(tmp_path / "kept")
+    demos = select(parse_mix("schedule:300", "sb1-summer"), kept.seed)
+    assert demo_episodes == len(demos) == 2
+    for (obs, *_), piece in zip(episodes[:demo_episodes], demos, strict=True):
+        np.testing.assert_array_equal(obs[: len(piece.observations)], piece.observations)
+    online_count = sum(len(e[1]) - 1 for e in episodes[demo_episodes:])
+    assert online_count <= 700 - 300 + 288  # d3rlpy's FIFO drops whole episodes once over its 400
+    train_sac(sac_config(buffer="schedule:300", buffer_capacity=700, iterations=4), tmp_path / "fifo")
+    fifo, none = _buffer_episodes(tmp_path / "fifo")
+    assert none is None and not any(np.array_equal(e[0][:10], demos[0].observations[:10]) for e in fifo)
+    # a crash and a resume end where the uninterrupted run ended
+    real = online.collect_episode
+    calls = {"n": 0}
+
+    def dies_on_third(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt("power cut")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(online, "collect_episode", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        train_sac(kept, tmp_path / "resumed")
+    monkeypatch.setattr(online, "collect_episode", real)
+    train_sac(kept, tmp_path / "resumed")
+    read = lambda d: strip_times([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()])  # noqa: E731
+    assert read(tmp_path / "resumed") == read(tmp_path / "kept")
+
+
+def test_a_fixed_temperature_stays_fixed(tiny_datasets, tmp_path):
+    train_sac(sac_config(fixed_temperature=0.05, iterations=2), tmp_path / "t")
+    temps = [json.loads(x)["temp"] for x in (tmp_path / "t" / "metrics.jsonl").read_text().splitlines()[1:]]
+    assert temps == pytest.approx([0.05, 0.05])
+    with pytest.raises(TrainingError, match="fixed_temperature must be a number > 0"):
+        sac_config(fixed_temperature=0.0)
+    with pytest.raises(TrainingError, match="needs room for online ones"):
+        initial_buffer(
+            sac_config(buffer="schedule:500", buffer_capacity=500, keep_demonstrations=True), SB1Env(**TINY_ENV)
+        )

@@ -21,9 +21,8 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
-import sbdata
 from sbdata.datasets.recipes import DatasetError, Recipe, parse_id
-from sbdata.env import INFO_KEYS, SB1VectorEnv
+from sbdata.env import INFO_KEYS, SB1VectorEnv, make_config
 from sbdata.policies import Bounds, make_policy
 from sbdata.sim.clock import utc_offset_hours
 
@@ -67,6 +66,7 @@ def rollout(recipe: Recipe, progress: bool = False) -> Episodes:
         Bounds(sc.water_bounds_k, sc.air_bounds_k),
         seed=int(opts.pop("seed", recipe.seed)),
         utc_offset_h=utc_offset_hours(sc.start_utc),
+        config=make_config(**recipe.env_kwargs()),
         **opts,
     )
     seeds = recipe.seed + np.arange(recipe.episodes)
@@ -118,10 +118,13 @@ def write_minari(
     reference_scores: tuple[float, float],
     root: Path | None = None,
     force: bool = False,
+    check=None,
 ) -> Path:
     """Write `episodes` as the Minari dataset `recipe.id` under `root`; returns its directory.
 
     `reference_scores` (ref_min_score, ref_max_score) go into the metadata for `minari.get_normalized_score`.
+    `check(folder)`, when given, looks at the complete new dataset before it is installed and returns its
+    problems (one line each); any problem is a `DatasetError` and an installed copy stays as it was.
 
     Raises `DatasetError` if the id exists and `force` is False. The write happens in a staging root
     on the same file system and ends with a rename, so the id is either absent, the old dataset, or
@@ -165,7 +168,7 @@ def write_minari(
             description=recipe.description,
             action_space=env.action_space,
             observation_space=env.observation_space,
-            requirements=[f"sbdata=={sbdata.__version__}"],
+            requirements=["sbdata"],  # unpinned: the lock records the version, and the file stays the same bytes
             ref_min_score=float(reference_scores[0]),
             ref_max_score=float(reference_scores[1]),
             data_format="hdf5",
@@ -173,6 +176,9 @@ def write_minari(
         built = staging / recipe.id
         if not (built / "data" / "metadata.json").exists():
             raise DatasetError(f"minari did not write {recipe.id} completely")
+        problems = check(built) if check is not None else []
+        if problems:
+            raise DatasetError(f"{recipe.id}: the written files do not match the lock: " + "; ".join(problems))
         install_dir(built, target)
         _copy_namespace_metadata(staging, root, recipe.id)
     finally:
@@ -184,6 +190,18 @@ def write_minari(
         with contextlib.suppress(OSError):
             (root / ".staging").rmdir()
     return target
+
+
+STALE_STAGING_S = 86_400.0  # staging folders without a process id (sbdata 0.1) are left for a day
+
+
+def _age_s(path: Path) -> float:
+    import time
+
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
 
 
 def _alive(pid: int) -> bool:
@@ -203,7 +221,7 @@ def staging_dir(root: Path) -> Path:
     if base.is_dir():
         for old in base.iterdir():
             pid = old.name.split("-", 1)[0]
-            if pid.isdigit() and not _alive(int(pid)):
+            if (pid.isdigit() and not _alive(int(pid))) or (not pid.isdigit() and _age_s(old) > STALE_STAGING_S):
                 shutil.rmtree(old, ignore_errors=True)
     for leftover in root.glob("sbdata/*/.*.old-*"):  # an install swapped out but not yet removed
         shutil.rmtree(leftover, ignore_errors=True)

@@ -42,6 +42,7 @@ ENV_KEYS = {
     "physics",
     "days",
     "calibrated",
+    "reset",
     "plan_scale",
     "observation",
     "reward_weights",
@@ -175,12 +176,21 @@ def get_recipe(dataset_id: str) -> Recipe:
     recipe = read_recipe(path)
     if recipe.id != dataset_id:
         raise DatasetError(f"recipe {path} declares id {recipe.id!r}, expected {dataset_id!r}")
-    newer = [r.id for r in _read_all() if r.supersedes == dataset_id]
+    newer = [
+        r.id for r in _read_all(skip_broken=True) if r.supersedes == dataset_id
+    ]  # another broken recipe is not this one's problem
     return replace(recipe, superseded_by=newer[0]) if newer else recipe
 
 
-def _read_all() -> list[Recipe]:
-    return [read_recipe(p) for p in catalogue_dir().glob("*/*.toml")]
+def _read_all(skip_broken: bool = False) -> list[Recipe]:
+    out = []
+    for path in catalogue_dir().glob("*/*.toml"):
+        try:
+            out.append(read_recipe(path))
+        except DatasetError:
+            if not skip_broken:
+                raise
+    return out
 
 
 def catalogue() -> list[Recipe]:

@@ -21,12 +21,6 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
     With a lock present (and not `update_lock`), the new arrays must match it before anything is
     installed, and the installed files afterwards; otherwise the new lock is written next to the recipe.
     """
-    if recipe.superseded_by is not None:
-        raise DatasetError(
-            f"dataset {recipe.id} is superseded by {recipe.superseded_by}: this sbdata ({sbdata.__version__}) writes "
-            f"metadata it lacks, so it cannot regenerate it bit for bit (the version in its lock can). "
-            f"Generate {recipe.superseded_by}, or download {recipe.id} and check it with `sbdata datasets verify`"
-        )
     target = dataset_dir(recipe.id)
     if installed_here(recipe.id) and not force:
         raise DatasetError(f"dataset {recipe.id} already exists at {target}: pass --force to replace it")
@@ -38,18 +32,29 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
     if lock is not None:
         problems = compare(lock, array_digests(episodes))
         if problems:
-            raise DatasetError(f"{recipe.id}: the generated arrays do not match the lock: " + "; ".join(problems))
+            raise DatasetError(
+                f"{recipe.id}: the generated arrays do not match the lock: " + "; ".join(problems) + _old(recipe)
+            )
     scores = reference_scores(recipe)
-    path = write_minari(recipe, episodes, scores, force=force)
-    if lock is not None:
-        problems = compare(lock, lock["arrays"], file_digests(path))
-        if problems:
-            shutil.rmtree(path, ignore_errors=True)
-            raise DatasetError(f"{recipe.id}: the written files do not match the lock: " + "; ".join(problems))
-    else:
+    check = (lambda folder: compare(lock, lock["arrays"], file_digests(folder))) if lock is not None else None
+    try:
+        path = write_minari(recipe, episodes, scores, force=force, check=check)
+    except DatasetError as exc:
+        raise DatasetError(f"{exc}{_old(recipe)}") from exc
+    if lock is None:
         lock = make_lock(recipe, episodes, path, scores)
         write_lock(recipe, lock)
     return {"id": recipe.id, "path": str(path), "rollout_s": rollout_s, "total_s": time.perf_counter() - clock}
+
+
+def _old(recipe: Recipe) -> str:
+    if recipe.superseded_by is None:
+        return ""
+    return (
+        f". {recipe.id} is superseded by {recipe.superseded_by}, and this sbdata ({sbdata.__version__}) no longer "
+        f"makes it bit for bit (the version in its lock does; DATASETS.md says what changed): generate "
+        f"{recipe.superseded_by}, or download {recipe.id} and check it with `sbdata datasets verify`"
+    )
 
 
 def installed_here(dataset_id: str) -> bool:
@@ -65,7 +70,16 @@ def reference_scores(recipe: Recipe) -> tuple[float, float]:
     from sbdata.references import reference_days
 
     reference = reference_days(make_config(**recipe.env_kwargs()))
-    return reference["random"]["episode_return"], reference["floor"]["episode_return"]
+    low, high = reference["random"]["episode_return"], reference["floor"]["episode_return"]
+    if high <= low:
+        import warnings
+
+        warnings.warn(
+            f"{recipe.id}: the floor policy ({reference['floor_policy']}) returns {high:.3f}, no more than random "
+            f"actions ({low:.3f}): minari.get_normalized_score will run backwards for this dataset",
+            stacklevel=2,
+        )
+    return low, high
 
 
 def ensure_installed(dataset_ids: list[str], progress: bool = False) -> list[str]:
@@ -160,4 +174,7 @@ def listing() -> list[dict]:
     for dataset_id in installed():
         row = rows.setdefault(dataset_id, {"id": dataset_id, "episodes": None, "transitions": None, "locked": False})
         row["status"] = "installed" if "episodes" in row and row["episodes"] is not None else "local only"
+    for dataset_id, row in rows.items():
+        if row["status"] == "missing" and dataset_dir(dataset_id).exists():
+            row["status"] = "incomplete"
     return [rows[k] for k in sorted(rows)]

@@ -48,7 +48,7 @@ def read_card(name: str | Path) -> tuple[dict, Path]:
     folder = policy_folder(name)
     card_path = folder / "card.json"
     if not card_path.exists():
-        known = sorted(p.name for p in policy_dir().glob("*/card.json")) if policy_dir().exists() else []
+        known = sorted(p.parent.name for p in policy_dir().glob("*/card.json")) if policy_dir().exists() else []
         raise PolicyError(f"no policy card at {card_path} (known policies: {', '.join(known) or 'none'})")
     try:
         card = json.loads(card_path.read_text())

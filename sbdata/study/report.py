@@ -14,6 +14,7 @@ from pathlib import Path
 
 import jsonschema
 import numpy as np
+from scipy import stats
 
 from sbdata.intervals import interval
 from sbdata.jsonfiles import read_json, write_json, write_text_atomic
@@ -39,9 +40,9 @@ def _schema(name: str) -> dict:
 def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], list[str]]:
     """Valid records of `results/records` and of the `extra` record files, and one line per rejected file."""
     schema = _schema("record.schema.json")
-    good, rejected = [], []
-    paths = sorted((results / "records").glob("*.json")) + [Path(p) for p in extra]
-    for path in paths:
+    good, rejected, seen = [], [], {}
+    extra = [Path(p) for p in extra]
+    for path in sorted((results / "records").glob("*.json")) + extra:
         if path.name.endswith(".failed.json"):
             rejected.append(f"{path.name}: the run failed ({read_json(path, 'failed run record').get('error', '?')})")
             continue
@@ -49,10 +50,36 @@ def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], lis
             record = read_json(path, "run record")
             jsonschema.validate(record, schema)
         except (ValueError, jsonschema.ValidationError) as exc:
+            if path in extra:  # asked for by name: an error, not a footnote
+                raise ValueError(f"record {path} cannot be added: {getattr(exc, 'message', exc)}") from exc
             rejected.append(f"{path.name}: {getattr(exc, 'message', exc)}")
             continue
+        run_id = record["run"]["run_id"]
+        if run_id in seen:
+            if path in extra:
+                raise ValueError(f"record {path} is run {run_id}, which {seen[run_id]} already holds")
+            rejected.append(f"{path.name}: a second record of run {run_id} (the first: {seen[run_id]})")
+            continue
+        seen[run_id] = path
         good.append(record)
     return good, rejected
+
+
+def env_label(scenario: str, env: dict) -> str:
+    """What a record's numbers were measured on: fidelity, reset field (or uncalibrated) and plan scale."""
+    from dataclasses import fields
+
+    from sbdata.env import EnvConfig, make_config
+
+    names = {f.name for f in fields(EnvConfig)}
+    try:
+        cfg = make_config(scenario=scenario, **{k: v for k, v in env.items() if k in names and k != "scenario"})
+        sc = cfg.resolve()
+    except ValueError:
+        return "unknown env"
+    building = f"{sc.reset} reset" if sc.calibrated else f"uncalibrated, uniform {sc.uniform_reset_k:g} K"
+    scale = "" if sc.plan_scale == 1.0 else f", plan scale {sc.plan_scale:g}"
+    return f"{cfg.fidelity} fidelity, {building}{scale}"
 
 
 REWARD_COLOURS = {"default": "tab:blue", "weights": "tab:orange", "time-adaptive": "tab:green"}
@@ -83,10 +110,8 @@ def merge(records: list[dict]) -> list[dict]:
     groups: dict[str, list[dict]] = defaultdict(list)
     for r in records:
         run = r["run"]
-        key = json.dumps(
-            [r.get("kind", "study"), run["method"], run["scenario"], run["algorithm"], run["params"], run["env"]],
-            sort_keys=True,
-        )
+        identity = run["run_id"] if r.get("kind") == "evaluation" else [run["method"], run["algorithm"], run["params"]]
+        key = json.dumps([r.get("kind", "study"), identity, run["scenario"], run["env"]], sort_keys=True)
         groups[key].append(r)
     entries, baselines = [], {}
     for rs in groups.values():
@@ -105,7 +130,10 @@ def merge(records: list[dict]) -> list[dict]:
             "seeds": sorted(r["run"]["seed"] for r in rs),
             "budget": run["budget"],
             "converged_last_k": conv[0].get("last_k"),
-            "converged_seeds": sum(_is_converged(r) for r in rs),
+            "converged_seeds": (
+                sum(_is_converged(r) for r in rs) if all("convergence" in r["summary"] for r in rs) else None
+            ),
+            "measured_on": env_label(run["scenario"], run["env"]),
             **{m: interval([c[m] for c in conv]) for m in METRICS if m != "normalised_score"},
             "normalised_score": interval([_score(r, r["summary"]["converged"]["total_cost_usd"]) for r in rs]),
             "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
@@ -121,20 +149,33 @@ def merge(records: list[dict]) -> list[dict]:
             entry["held_out_total_cost_usd"] = rs[0]["summary"]["held_out"]["total_cost_usd"]
             entry["converged_seeds"] = None  # an evaluated agent is not trained here
         entries.append(entry)
+        where = (run["scenario"], entry["measured_on"])
         if "water_bounds_k" not in run["params"]:  # the floor of the scenario's own action space
-            baselines[run["scenario"]] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"))
+            baselines[where] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy"))
     for rs in groups.values():
         s0 = rs[0]["summary"]
-        baselines.setdefault(rs[0]["run"]["scenario"], (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd")))
-    for scenario, (floor, sched, random) in sorted(baselines.items()):
-        rows = (("schedule", sched), ("min-action (floor)", floor), ("random", random))
+        where = (rs[0]["run"]["scenario"], env_label(rs[0]["run"]["scenario"], rs[0]["run"]["env"]))
+        baselines.setdefault(where, (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy")))
+    for (scenario, measured_on), (floor, sched, random, floor_policy) in sorted(baselines.items()):
+        rows = (("schedule", sched), (f"floor ({floor_policy or 'min-action'})", floor), ("random", random))
         for name, cost in rows:
             if cost is not None:
                 entries.append(
-                    {"method": name, "scenario": scenario, "algorithm": "rule", "deterministic_cost_usd": cost}
+                    {
+                        "method": name,
+                        "scenario": scenario,
+                        "algorithm": "rule",
+                        "deterministic_cost_usd": cost,
+                        "measured_on": measured_on,
+                    }
                 )
     return sorted(
-        entries, key=lambda e: (e["scenario"], e.get("total_cost_usd", {}).get("mean", e.get("deterministic_cost_usd")))
+        entries,
+        key=lambda e: (
+            e["scenario"],
+            e["measured_on"],
+            e.get("total_cost_usd", {}).get("mean", e.get("deterministic_cost_usd")),
+        ),
     )
 
 
@@ -142,33 +183,39 @@ def _cell(interval: dict | None, fmt: str) -> str:
     return "" if interval is None else fmt.format(interval["mean"])
 
 
-def markdown(entries: list[dict], gaps: dict[str, list[dict]]) -> str:
+def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, list[dict]] | None = None) -> str:
     lines = [
-        "| scenario | method | mix | budget | γ_eff | seeds | converged | cost $ (mean ± 95% CI) | held-out $ "
-        "| electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | measured on | method | mix | budget | γ_eff | seeds | converged | cost $ (mean ± 95% CI) "
+        "| held-out $ | electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in entries:
         if "deterministic_cost_usd" in e:
             cost = e["deterministic_cost_usd"]
-            lines.append(f"| {e['scenario']} | {e['method']} | | | | | | {cost:.2f} | | | | | | | |")
+            lines.append(
+                f"| {e['scenario']} | {e['measured_on']} | {e['method']} | | | | | | {cost:.2f} | | | | | | | |"
+            )
             continue
         ci = e["total_cost_usd"]["ci95"]
         cost = f"{e['total_cost_usd']['mean']:.2f}" + (f" ± {ci:.2f}" if ci is not None else "")
         held = e.get("held_out_total_cost_usd")
         held_text = "" if held is None else f"{held['mean']:.2f}" + (f" ± {held['ci95']:.2f}" if held["ci95"] else "")
-        conv = "" if e["converged_seeds"] is None else f"{e['converged_seeds']}/{len(e['seeds'])}"
+        if e["kind"] == "evaluation":
+            conv = ""
+        else:
+            conv = "unknown" if e["converged_seeds"] is None else f"{e['converged_seeds']}/{len(e['seeds'])}"
         gamma = "" if e["effective_gamma"] is None else f"{e['effective_gamma']:.3f}"
         lines.append(
-            f"| {e['scenario']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | {gamma} | "
-            f"{len(e['seeds'])} | {conv} | {cost} | {held_text} | "
+            f"| {e['scenario']} | {e['measured_on']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | "
+            f"{gamma} | {len(e['seeds'])} | {conv} | {cost} | {held_text} | "
             f"{e['electricity_cost_usd']['mean']:.2f} | {e['gas_cost_usd']['mean']:.3f} | {e['co2_kg']['mean']:.2f} | "
             f"{e['comfort_violation_pct']['mean']:.1f} | {e['gap_to_floor_pct']['mean']:+.2f}% | "
             f"{_cell(e['normalised_score'], '{:.0f}')} |"
         )
     lines += [
         "",
-        "converged: seeds whose last evaluations met the convergence criterion (`sbdata.train.common.convergence`). "
+        "converged: seeds whose last evaluations met the convergence criterion (`sbdata.train.common.convergence`; "
+        "unknown for records of sbdata 0.1, which did not test it). "
         "score: 100 x (random - cost) / (random - floor), D4RL's convention on daily cost (0 = random actions, "
         "100 = the floor); empty for records without a random reference.",
     ]
@@ -179,6 +226,25 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]]) -> str:
             share = "" if row["share_of_gap_pct"] is None else f"{row['share_of_gap_pct']:.0f}%"
             cost = f"{row['cost_usd']:+.2f}" if row.get("difference") else f"{row['cost_usd']:.2f}"
             lines.append(f"| {row['component']} | {cost} | {share} |")
+    for scenario, rows in (bias or {}).items():
+        lines += [
+            "",
+            f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI; the smallest "
+            "difference the seeds could detect at 80% power):",
+            "",
+            "| pre-filled | budget | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
+            "detectable $ |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in rows:
+            ci = "" if r["ci95_usd"] is None else f"[{r['ci95_usd'][0]:+.2f}, {r['ci95_usd'][1]:+.2f}]"
+            p = "" if r["p_value"] is None else f"{r['p_value']:.3f}"
+            mde = "" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"
+            conv = f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}"
+            lines.append(
+                f"| {r['mix']} | {r['budget']['iterations']} it | {r['n_prefilled']} / {r['n_empty']} | {conv} | "
+                f"{r['difference_usd']:+.2f} | {ci} | {p} | {mde} |"
+            )
     return "\n".join(lines)
 
 
@@ -380,24 +446,124 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
             ax.legend(fontsize=6)
         paths.append(_save(fig, out / f"{tag}-schedule-fraction.png"))
 
+        demo = [e for e in es if _is_plain_sac(e) and schedule_fraction(e["mix"]) in (0.0, 1.0)]
+        if demo:
+            fig, ax = plt.subplots(figsize=(6, 4))
+            for budget in sorted({e["budget"]["iterations"] for e in demo}):
+                at = sorted((e for e in demo if e["budget"]["iterations"] == budget), key=_demonstrations)
+                x = np.array([_demonstrations(e) for e in at], float)
+                y = np.array([e["total_cost_usd"]["mean"] for e in at])
+                ci = np.array([e["total_cost_usd"]["ci95"] or 0.0 for e in at])
+                (line,) = ax.plot(x, y, "o-", label=f"SAC, {budget} it cap")
+                ax.fill_between(x, y - ci, y + ci, color=line.get_color(), alpha=0.2)
+            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
+            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            ax.set_xscale("symlog", linthresh=1000)
+            ax.set_xlabel("schedule demonstrations in the initial buffer (transitions)")
+            ax.set_ylabel("converged cost ($, mean ± 95% CI)")
+            ax.set_title(f"{scenario}: converged cost against the demonstrations")
+            ax.legend(fontsize=6)
+            paths.append(_save(fig, out / f"{tag}-demonstrations.png"))
+
         fig, ax = plt.subplots(figsize=(7, 4))
+        temp_ax = None
         for e in es:
             mine = [r for r in rs if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]]
-            curves = [r.get("curve", []) for r in mine]
-            if curves and curves[0]:
-                its = [c["iteration"] for c in curves[0]]
-                mean = np.mean(
-                    [[c["total_cost_usd"] for c in cv[: len(its)]] for cv in curves if len(cv) >= len(its)], axis=0
-                )
-                ax.plot(its, mean, label=e["method"])
+            its, cost, temp = _mean_curve([r.get("curve", []) for r in mine])
+            if its.size:
+                (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
+                if np.isfinite(temp).any():
+                    temp_ax = temp_ax or ax.twinx()
+                    temp_ax.plot(its, temp, ls=":", color=line.get_color(), alpha=0.7)
         ax.axhline(floor, color="k", ls="--")
         ax.set_xlabel("iteration (SAC) / update (offline)")
         ax.set_ylabel("evaluation cost ($)")
-        ax.set_title(f"{scenario}: learning curves (mean over seeds)")
+        if temp_ax is not None:
+            temp_ax.set_yscale("log")
+            temp_ax.set_ylabel("SAC entropy temperature (dotted)")
+        ax.set_title(f"{scenario}: learning curves (mean over the seeds still running)")
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=6)
         paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
     return paths
+
+
+def _demonstrations(entry: dict) -> int:
+    """Schedule transitions in a plain SAC entry's initial buffer."""
+    mix = entry["mix"]
+    return 0 if mix in ("empty", "none", "") else sum(int(p.partition(":")[2]) for p in mix.split(","))
+
+
+def _mean_curve(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Iterations, mean evaluation cost and mean temperature over the curves that reach each iteration."""
+    by: dict[int, list[dict]] = defaultdict(list)
+    for curve in curves:
+        for point in curve:
+            by[point["iteration"]].append(point)
+    its = np.array(sorted(by), float)
+    cost = np.array([np.mean([p["total_cost_usd"] for p in by[i]]) for i in sorted(by)])
+    temp = np.array(
+        [
+            np.mean([p["temperature"] for p in by[i]]) if all(p.get("temperature") for p in by[i]) else np.nan
+            for i in sorted(by)
+        ]
+    )
+    return its, cost, temp
+
+
+def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict]]:
+    """Per scenario: each pre-filled plain-SAC entry minus the empty-buffer one at the same budget.
+
+    The difference of the converged costs (USD) with a Welch 95% interval and p-value, and the smallest
+    difference the design could detect (two-sided alpha 0.05, power 0.8, from the seeds' spread).
+    """
+    out: dict[str, list[dict]] = {}
+    costs = defaultdict(list)
+    for r in records:
+        key = json.dumps(
+            [r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"]], sort_keys=True
+        )
+        costs[key].append(r["summary"]["converged"]["total_cost_usd"])
+    for e in entries:
+        if "total_cost_usd" not in e or not _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0:
+            continue
+        empty = [
+            x for x in entries
+            if "total_cost_usd" in x and _is_plain_sac(x) and x["scenario"] == e["scenario"]
+            and schedule_fraction(x["mix"]) == 0.0 and x["budget"] == e["budget"]
+        ]  # fmt: skip
+        if not empty:
+            continue
+        a = np.array(costs[json.dumps([e["method"], e["scenario"], e["params"], e["budget"]], sort_keys=True)])
+        b = np.array(
+            costs[json.dumps([empty[0]["method"], e["scenario"], empty[0]["params"], e["budget"]], sort_keys=True)]
+        )
+        row = {
+            "prefilled": e["method"],
+            "mix": e["mix"],
+            "empty": empty[0]["method"],
+            "budget": e["budget"],
+            "n_prefilled": len(a),
+            "n_empty": len(b),
+            "difference_usd": float(a.mean() - b.mean()),
+            "difference_pct_of_floor": float(100.0 * (a.mean() - b.mean()) / e["floor_usd"]),
+            "ci95_usd": None,
+            "p_value": None,
+            "min_detectable_usd": None,
+            "converged": [e["converged_seeds"], empty[0]["converged_seeds"]],
+        }
+        if len(a) >= 2 and len(b) >= 2:
+            va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+            se = float(np.sqrt(va + vb))
+            if se > 0:
+                df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
+                half = float(stats.t.ppf(0.975, df) * se)
+                row["ci95_usd"] = [row["difference_usd"] - half, row["difference_usd"] + half]
+                row["p_value"] = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+                row["min_detectable_usd"] = float((stats.t.ppf(0.975, df) + stats.t.ppf(0.8, df)) * se)
+                row["welch_df"] = float(df)
+        out.setdefault(e["scenario"], []).append(row)
+    return out
 
 
 def report(results: str | Path, out: str | Path, extra_records: list[str | Path] = ()) -> dict:
@@ -416,17 +582,19 @@ def report(results: str | Path, out: str | Path, extra_records: list[str | Path]
     records, rejected = load_records(results, [Path(p) for p in extra_records])
     entries = merge(records)
     gaps = gap_decomposition(entries)
+    bias = buffer_bias(entries, records)
     board = {
         "study": study["name"],
         "spec_sha256": study["spec_sha256"],
         "entries": entries,
         "gap_decomposition": gaps,
+        "buffer_bias": bias,
         "rejected": rejected,
     }
     jsonschema.validate(board, _schema("leaderboard.schema.json"))
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "leaderboard.json", board)
-    write_text_atomic(out / "leaderboard.md", markdown(entries, gaps) + "\n")
+    write_text_atomic(out / "leaderboard.md", markdown(entries, gaps, bias) + "\n")
     paths = figures(entries, records, gaps, out / "figures")
     if out.resolve() != results.resolve():
         write_json(out / "study.json", study, sort_keys=False)

@@ -16,6 +16,7 @@ import sys
 import time
 import traceback
 from multiprocessing import get_context
+from multiprocessing.connection import wait
 from pathlib import Path
 
 from tqdm import tqdm
@@ -63,7 +64,7 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
         "effective_gamma": cfg.effective_gamma,
         "summary": summary,
         "curve": [
-            {"iteration": m["iteration"], "total_cost_usd": m["eval"]["total_cost_usd"]}
+            {"iteration": m["iteration"], "total_cost_usd": m["eval"]["total_cost_usd"], "temperature": m.get("temp")}
             for m in read_jsonl(run_dir / "metrics.jsonl", "training metrics")
             if "eval" in m
         ],
@@ -91,8 +92,14 @@ def _guarded(run_dict: dict, out_dir: str) -> dict:
         }
 
 
-def _guarded_pair(args: tuple[dict, str]) -> dict:
-    return _guarded(*args)
+def _worker(run_dict: dict, out_dir: str, conn) -> None:
+    """A worker process: one run, its result sent back on `conn`; Ctrl-C ends it quietly (the parent reports)."""
+    try:
+        conn.send(_guarded(run_dict, out_dir))
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None
+    finally:
+        conn.close()
 
 
 def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
@@ -137,7 +144,7 @@ def warm_up(spec: StudySpec, progress: bool = False) -> None:
     from sbdata.sim.jit import kernel_cache_dir
 
     folder = kernel_cache_dir()
-    if progress and (folder is None or not any(folder.glob("*.nbi"))):
+    if progress and (folder is None or not any(folder.rglob("*.nbi"))):
         print("compiling the simulator's kernels (first use on this machine, about 30 s)...", file=sys.stderr)
     for scenario in sorted({r.scenario for r in spec.runs()}):
         env = SB1VectorEnv(num_envs=1, scenario=scenario, **spec.env)
@@ -171,7 +178,7 @@ def run_study(
     try:
         while todo:
             retry = []
-            for run, result in _execute(todo, out, workers, backend, ray_address):
+            for run, result in _execute(todo, out, workers, backend, ray_address, bar):
                 attempts[run.run_id] += 1
                 if result["status"] == "ok":
                     (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
@@ -200,27 +207,77 @@ def run_study(
     }
 
 
-def _execute(runs: list[RunSpec], out: Path, workers: int, backend: str, ray_address: str | None):
+POLL_S = 2.0  # how often the parent looks at its workers (and their runs' progress)
+
+
+def _execute(runs: list[RunSpec], out: Path, workers: int, backend: str, ray_address: str | None, bar=None):
     """(run, result) pairs, yielded as each run finishes."""
-    args = [(r.to_dict(), str(out)) for r in runs]
     if backend == "ray":
-        yield from _execute_ray(runs, args, workers, ray_address)
+        yield from _execute_ray(runs, [(r.to_dict(), str(out)) for r in runs], workers, ray_address)
         return
-    if workers == 1 or len(runs) == 1:
-        for r, a in zip(runs, args, strict=True):
-            yield r, _guarded(*a)
-        return
-    by_id = {r.run_id: r for r in runs}
-    pool = get_context("spawn").Pool(processes=min(workers, len(runs)), maxtasksperchild=1)
+    yield from _execute_local(runs, out, workers, bar)
+
+
+def _execute_local(runs: list[RunSpec], out: Path, workers: int, bar=None):
+    """Each run in its own spawned process, `workers` at a time. A process that dies without a result (killed,
+    out of memory) is a failed run; Ctrl-C (or any error here) terminates every running worker at once."""
+    ctx = get_context("spawn")
+    queue, running = list(runs), {}
     try:
-        for result in pool.imap_unordered(_guarded_pair, args):
-            yield by_id[result["run"]["run_id"]], result
-        pool.close()
+        while queue or running:
+            while queue and len(running) < workers:
+                run = queue.pop(0)
+                parent, child = ctx.Pipe(duplex=False)
+                process = ctx.Process(target=_worker, args=(run.to_dict(), str(out), child), daemon=True)
+                process.start()
+                child.close()
+                running[run.run_id] = (run, process, parent)
+            wait([p.sentinel for _, p, _ in running.values()] + [c for _, _, c in running.values()], timeout=POLL_S)
+            if bar is not None:
+                bar.set_postfix_str(_progress(out, [r for r, _, _ in running.values()]), refresh=True)
+            for run_id, (run, process, conn) in list(running.items()):
+                result = None
+                if conn.poll():
+                    try:
+                        result = conn.recv()
+                    except EOFError:
+                        result = None
+                if result is None and process.is_alive():
+                    continue
+                process.join()
+                if result is None:
+                    result = {
+                        "run": run.to_dict(),
+                        "status": "failed",
+                        "error": f"the worker process died (exit code {process.exitcode}) before the run finished",
+                    }
+                del running[run_id]
+                yield run, result
     except BaseException:
-        pool.terminate()  # Ctrl-C or an error here: stop the workers now, not after their runs
+        for _, process, _ in running.values():
+            process.terminate()
+        for _, process, _ in running.values():
+            process.join(10)
+            if process.is_alive():
+                process.kill()
         raise
-    finally:
-        pool.join()
+
+
+def _progress(out: Path, running: list[RunSpec]) -> str:
+    """'<run>: it 45/600' for each running run, from its metrics.jsonl."""
+    parts = []
+    for run in running:
+        path = out / "runs" / run.run_id / "metrics.jsonl"
+        try:
+            done = max(0, sum(1 for line in path.open() if line.strip()) - 1)
+        except OSError:
+            done = 0
+        total = run.budget["iterations"] if run.algorithm == "sac" else run.budget["offline_updates"]
+        unit = "it" if run.algorithm == "sac" else "evals"
+        if run.algorithm != "sac":
+            total //= run.budget["offline_eval_every"]
+        parts.append(f"{run.method} {run.scenario} s{run.seed}: {unit} {done}/{total}")
+    return "; ".join(parts)
 
 
 def _execute_ray(runs: list[RunSpec], args: list[tuple], workers: int, ray_address: str | None):

@@ -28,9 +28,10 @@
     total = 50000
 
 Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, observation,
-reward_weights, reward_weights_unoccupied, water_bounds_k; offline: dataset, total, env_discount, gamma,
-observation, reward_weights, reward_weights_unoccupied. Every method may also take scenarios (a subset
-of the study's) and budget (overrides). A key a method cannot take, or an unknown key anywhere, is an
+reward_weights, reward_weights_unoccupied, water_bounds_k, fixed_temperature, keep_demonstrations;
+offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied.
+Every method may also take scenarios and seeds (subsets of the study's) and budget (overrides, e.g.
+`stop_when_converged = true`). A key a method cannot take, or an unknown key anywhere, is an
 error that names it.
 """
 
@@ -57,7 +58,7 @@ BUDGET_KEYS = {
     "batch_size",
 }
 ENV_AXES = {"observation", "reward_weights", "reward_weights_unoccupied", "water_bounds_k"}
-SAC_AXES = {"buffer", "env_discount", "gamma"} | ENV_AXES
+SAC_AXES = {"buffer", "env_discount", "gamma", "fixed_temperature", "keep_demonstrations"} | ENV_AXES
 OFFLINE_AXES = {"dataset", "total", "env_discount", "gamma"} | ENV_AXES
 DEFAULT_BUDGET = {
     "iterations": 200,
@@ -66,8 +67,8 @@ DEFAULT_BUDGET = {
     "offline_updates": 10_000,
     "offline_eval_every": 1_000,
     "batch_size": 256,
-    "stop_when_converged": False,
 }
+OPTIONAL_BUDGET = {"stop_when_converged": False}  # left out of a run's budget (and id) at its default
 
 
 class StudySpecError(ValueError):
@@ -114,7 +115,7 @@ class RunSpec:
                 eval_every=b["eval_every"],
                 batch_size=b["batch_size"],
                 checkpoint_every=max(1, min(10, b["iterations"])),
-                stop_when_converged=b["stop_when_converged"],
+                stop_when_converged=b.get("stop_when_converged", False),
                 **params,
             )
         total = params.pop("total", 50_000)
@@ -127,21 +128,27 @@ class RunSpec:
             eval_every=b["offline_eval_every"],
             batch_size=b["batch_size"],
             total_transitions=total,
-            stop_when_converged=b["stop_when_converged"],
+            stop_when_converged=b.get("stop_when_converged", False),
             **params,
         )
 
     def check(self) -> None:
-        """Everything a worker would reject, found now: trainer settings, env keywords and the mix."""
-        from sbdata.train.buffers import check_capacity, parse_mix
-        from sbdata.train.common import eval_config
+        """Everything a worker would reject, found now: trainer settings, env keywords, the mix, the datasets'
+        sizes and their envs."""
+        from sbdata.train.buffers import check_capacity, check_sources, parse_mix
+        from sbdata.train.common import TrainingError, eval_config
 
         cfg = self.train_config()
-        eval_config(cfg.scenario, cfg.env).resolve()
+        env = eval_config(cfg.scenario, cfg.env)
+        env.resolve()
         if self.algorithm == "sac":
-            check_capacity(parse_mix(cfg.buffer, cfg.scenario), cfg.buffer_capacity)
+            sources = parse_mix(cfg.buffer, cfg.scenario)
+            check_capacity(sources, cfg.buffer_capacity)
         else:
-            parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
+            sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
+            if sum(s.transitions for s in sources) == 0:
+                raise TrainingError("offline training needs a non-empty dataset mix")
+        check_sources(sources, env)
 
     def to_dict(self) -> dict:
         return {
@@ -174,15 +181,16 @@ class StudySpec:
             axes = {k: _axis_values(k, v) for k, v in m.items() if k not in METHOD_KEYS}
             keys = sorted(axes)
             budget = {**self.budget, **m.get("budget", {})}
+            budget = {k: v for k, v in budget.items() if OPTIONAL_BUDGET.get(k, object()) != v}
             for values in itertools.product(*(axes[k] for k in keys)):
                 params = dict(zip(keys, values, strict=True))
                 for scenario in m.get("scenarios", self.scenarios):
-                    for seed in self.seeds:
+                    for seed in m.get("seeds", self.seeds):
                         out.append(RunSpec(m["name"], m["algorithm"], scenario, seed, params, self.env, budget))
         return out
 
 
-METHOD_KEYS = {"name", "algorithm", "scenarios", "budget"}  # a method's keys that are not grid axes
+METHOD_KEYS = {"name", "algorithm", "scenarios", "seeds", "budget"}  # a method's keys that are not grid axes
 VECTOR_AXES = ("reward_weights", "reward_weights_unoccupied", "water_bounds_k")  # one value is itself a list of numbers
 
 
@@ -235,7 +243,8 @@ def read_spec(path: str | Path) -> StudySpec:
         if sc not in SCENARIOS:
             raise StudySpecError(f"{where}: unknown scenario {sc!r}; known are {sorted(SCENARIOS)}")
     seeds = raw["seeds"]
-    if not seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
+    bad = not isinstance(seeds, list) or not seeds
+    if bad or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise StudySpecError(f"{where}: seeds must be a non-empty list of whole numbers >= 0, got {seeds!r}")
     budget = {**DEFAULT_BUDGET, **_check_budget(f"{where} [budget]", raw.get("budget", {}))}
     names = set()
@@ -253,6 +262,15 @@ def read_spec(path: str | Path) -> StudySpec:
                 raise StudySpecError(f"{mwhere}: scenario {sc!r} is not one of the study's {raw['scenarios']}")
         if "scenarios" in m and not m["scenarios"]:
             raise StudySpecError(f"{mwhere}: scenarios, when given, must name at least one scenario")
+        if "seeds" in m and (
+            not isinstance(m["seeds"], list) or not m["seeds"] or not set(m["seeds"]) <= set(raw["seeds"])
+        ):
+            raise StudySpecError(
+                f"{mwhere}: seeds, when given, must be a non-empty subset of the study's {raw['seeds']}"
+            )
+        for key, value in m.items():
+            if key not in METHOD_KEYS and isinstance(value, list) and not value:
+                raise StudySpecError(f"{mwhere}: axis {key!r} is an empty list; give at least one value")
         if algo == "sac":
             _check_keys(f"{mwhere} (sac)", set(m) - METHOD_KEYS, SAC_AXES)
         elif algo in ALGORITHMS:
@@ -271,9 +289,16 @@ def read_spec(path: str | Path) -> StudySpec:
         methods=list(raw["methods"]),
         sha256=hashlib.sha256(raw_bytes).hexdigest(),
     )
+    seen: dict[str, RunSpec] = {}
     for run in spec.runs():
+        if run.run_id in seen:
+            raise StudySpecError(
+                f"{where}: method {run.method!r} on {run.scenario}, seed {run.seed} ({run.params}) appears twice "
+                "(a seed, scenario or axis value listed twice); each run must be distinct"
+            )
+        seen[run.run_id] = run
         try:
             run.check()
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, AttributeError, KeyError) as exc:
             raise StudySpecError(f"{where}: method {run.method!r} on {run.scenario} ({run.params}): {exc}") from exc
     return spec

@@ -48,6 +48,8 @@ def parse_mix(spec: str, scenario: str, total: int | None = None) -> list[Source
 
     "" or "empty" is the empty mix.
     """
+    if not isinstance(spec, str):
+        raise BufferSpecError(f"a mix must be a string like 'schedule:1440' or 'empty', got {spec!r}")
     spec = spec.strip()
     if spec in ("", "empty", "none"):
         return []
@@ -79,6 +81,46 @@ def parse_mix(spec: str, scenario: str, total: int | None = None) -> list[Source
     if len(set(ids)) != len(ids):
         raise BufferSpecError(f"mix {spec!r} names a dataset twice")
     return sources
+
+
+DEFAULT_WEIGHTS = (0.2, 0.4, 0.4)  # RewardConfig's (productivity, energy cost, carbon)
+
+
+def check_sources(sources: list[Source], config) -> None:
+    """Each source's recipe holds the transitions asked of it and was recorded in `config`'s env (an
+    `EnvConfig`): the same scenario settings and fidelity. Reward weights and observation sets may
+    differ: `select` relabels and converts. `BufferSpecError` names the first mismatch."""
+    import dataclasses
+
+    from sbdata.datasets import get_recipe
+    from sbdata.env import make_config
+
+    for src in sources:
+        if src.transitions == 0:
+            continue
+        recipe = get_recipe(src.dataset_id)
+        if src.transitions > recipe.transitions:
+            raise BufferSpecError(
+                f"buffer source {src.dataset_id} holds {recipe.transitions:,} transitions; "
+                f"{src.transitions:,} were asked for"
+            )
+        recorded = make_config(**recipe.env_kwargs())
+        a, b = recorded.resolve(), config.resolve()
+        differ = [f.name for f in dataclasses.fields(a) if getattr(a, f.name) != getattr(b, f.name)]
+        if recorded.fidelity != config.fidelity:
+            differ.append("fidelity")
+        if differ:
+            raise BufferSpecError(
+                f"buffer source {src.dataset_id} was recorded in another env than this run's "
+                f"(they differ in {', '.join(differ)}): train in the dataset's env, or pick a dataset of this one"
+            )
+
+
+def relabel(c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, occupants: np.ndarray, weights, unoccupied) -> np.ndarray:
+    """sbsim's regret reward of recorded terms under other weights, as the env computes it (float64):
+    (w_p C1 - w_e C2 - w_c C3) / (w_p + w_e + w_c), with `unoccupied` weights when nobody is in."""
+    w = np.where((occupants > 0)[..., None], np.asarray(weights, np.float64), np.asarray(unoccupied, np.float64))
+    return (w[..., 0] * c1 - w[..., 1] * c2 - w[..., 2] * c3) / (w[..., 0] + w[..., 1] + w[..., 2])
 
 
 def check_capacity(sources: list[Source], capacity: int) -> None:
@@ -132,9 +174,23 @@ class Piece:
         return Episode(obs, np.vstack([act, np.zeros_like(act[:1])]), np.vstack([rew, np.zeros_like(rew[:1])]), False)
 
 
-def select(sources: list[Source], seed: int, observation: str = "sbsim") -> list[Piece]:
-    """Exactly each source's count of transitions (see the module docstring), drawn with `seed`."""
+def select(
+    sources: list[Source],
+    seed: int,
+    observation: str = "sbsim",
+    reward_weights=None,
+    reward_weights_unoccupied=None,
+) -> list[Piece]:
+    """Exactly each source's count of transitions (see the module docstring), drawn with `seed`.
+
+    With reward weights other than a source's (given like the env keywords: None for the defaults),
+    its rewards are relabelled from the recorded C1, C2, C3 and occupants (`relabel`), bit for bit what
+    the env would have given."""
+    from sbdata.datasets import get_recipe
+
     rng = np.random.default_rng(seed)
+    weights = tuple(float(w) for w in (reward_weights or DEFAULT_WEIGHTS))
+    unoccupied = weights if reward_weights_unoccupied is None else tuple(float(w) for w in reward_weights_unoccupied)
     out: list[Piece] = []
     for src in sources:
         if src.transitions == 0:
@@ -150,6 +206,13 @@ def select(sources: list[Source], seed: int, observation: str = "sbsim") -> list
                 f"buffer source {src.dataset_id} holds {available:,} transitions; {src.transitions:,} were asked for"
             )
         times = eps.infos["time_utc"]  # row 0 is the reset (0); row k the end of step k
+        recorded = tuple(float(w) for w in get_recipe(src.dataset_id).env.get("reward_weights", DEFAULT_WEIGHTS))
+        rewards = eps.rewards
+        if (weights, unoccupied) != (recorded, recorded):
+            i = eps.infos
+            rewards = relabel(
+                i["C1"][:, 1:], i["C2"][:, 1:], i["C3"][:, 1:], i["occupants"][:, 1:], weights, unoccupied
+            )
         order = rng.permutation(eps.n_episodes)
         full, rest = divmod(src.transitions, steps)
         picks = [(int(i), steps) for i in order[:full]] + ([(int(order[full]), rest)] if rest else [])
@@ -160,7 +223,7 @@ def select(sources: list[Source], seed: int, observation: str = "sbsim") -> list
                     episode_seed=int(eps.seeds[i]),
                     observations=eps.observations[i, : n + 1],
                     actions=eps.actions[i, :n],
-                    rewards=eps.rewards[i, :n],
+                    rewards=rewards[i, :n],
                     terminated=bool(eps.terminations[i, n - 1]),
                     times_utc=np.concatenate([[times[i, 1] - STEP_S], times[i, 1:]])[: n + 1],
                 ).with_observation(observation)

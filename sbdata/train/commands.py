@@ -17,6 +17,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["physics"] = args.physics
     if args.uncalibrated:
         env["calibrated"] = False
+    if args.reset is not None:
+        env["reset"] = args.reset
     if args.plan_scale is not None:
         env["plan_scale"] = args.plan_scale
     if args.observation != "sbsim":

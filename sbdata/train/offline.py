@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
 from sbdata.datasets import ensure_installed
-from sbdata.train.buffers import parse_mix, select
+from sbdata.train.buffers import check_sources, parse_mix, select
 from sbdata.train.common import (
     RunDir,
     TrainingError,
@@ -100,8 +100,15 @@ def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
     sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
     if not sources or sum(s.transitions for s in sources) == 0:
         raise TrainingError("offline training needs a non-empty dataset mix")
+    check_sources(sources, eval_config(cfg.scenario, cfg.env))
     ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
-    pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
+    pieces = select(
+        sources,
+        cfg.seed,
+        cfg.env.get("observation", "sbsim"),
+        cfg.env.get("reward_weights"),
+        cfg.env.get("reward_weights_unoccupied"),
+    )
     buffer = replay_buffer([p.to_d3rlpy() for p in pieces])
     return buffer, {s.dataset_id: s.transitions for s in sources}
 
@@ -177,6 +184,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "floor_usd": reference["floor"]["total_cost_usd"],
         "schedule_usd": reference["schedule"]["total_cost_usd"],
         "random_usd": reference["random"]["total_cost_usd"],
+        "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]),

@@ -25,7 +25,7 @@ from tqdm import tqdm
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
 from sbdata.datasets import ensure_installed
 from sbdata.env import SB1Env
-from sbdata.train.buffers import check_capacity, parse_mix, select
+from sbdata.train.buffers import check_capacity, check_sources, parse_mix, select
 from sbdata.train.common import (
     RunDir,
     TrainingError,
@@ -62,6 +62,8 @@ class SACTrainConfig:
     gamma: float = 0.99
     env_discount: str = "coupled"  # "coupled": gamma * 0.9 as sbsim + TF-Agents; "ignore": gamma alone
     initial_temperature: float = 1.0
+    fixed_temperature: float | None = None  # hold SAC's entropy temperature at this value (no temperature learning)
+    keep_demonstrations: bool = False  # the initial buffer is never evicted; batches sample the union uniformly
     stop_when_converged: bool = False  # stop before `iterations` once `convergence` holds
     eval_every: int = 5
     converged_last_k: int = 5
@@ -84,6 +86,11 @@ class SACTrainConfig:
         )
         if self.learning_rate <= 0 or not 0 < self.tau <= 1:
             raise TrainingError("learning_rate must be > 0 and tau in (0, 1]")
+        t = self.fixed_temperature
+        if t is not None and (isinstance(t, bool) or not isinstance(t, int | float) or not t > 0):
+            raise TrainingError(f"fixed_temperature must be a number > 0 (or None to learn it), got {t!r}")
+        if not isinstance(self.keep_demonstrations, bool):
+            raise TrainingError(f"keep_demonstrations must be true or false, got {self.keep_demonstrations!r}")
 
     @property
     def effective_gamma(self) -> float:
@@ -102,8 +109,8 @@ def _build_sac(cfg: SACTrainConfig, env):
         tau=cfg.tau,
         actor_learning_rate=cfg.learning_rate,
         critic_learning_rate=cfg.learning_rate,
-        temp_learning_rate=cfg.learning_rate,
-        initial_temperature=cfg.initial_temperature,
+        temp_learning_rate=0.0 if cfg.fixed_temperature is not None else cfg.learning_rate,
+        initial_temperature=cfg.fixed_temperature if cfg.fixed_temperature is not None else cfg.initial_temperature,
         n_critics=2,
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
@@ -119,13 +126,63 @@ def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
     """
     sources = parse_mix(cfg.buffer, cfg.scenario)
     check_capacity(sources, cfg.buffer_capacity)
+    check_sources(sources, eval_config(cfg.scenario, cfg.env))
     ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
-    pieces = select(sources, cfg.seed, cfg.env.get("observation", "sbsim"))
+    pieces = select(
+        sources,
+        cfg.seed,
+        cfg.env.get("observation", "sbsim"),
+        cfg.env.get("reward_weights"),
+        cfg.env.get("reward_weights_unoccupied"),
+    )
+    counts = {s.dataset_id: s.transitions for s in sources}
+    if cfg.keep_demonstrations:
+        demos = sum(counts.values())
+        if demos >= cfg.buffer_capacity:
+            raise TrainingError(
+                f"keep_demonstrations keeps all {demos:,} initial transitions: the buffer ({cfg.buffer_capacity:,}) "
+                "needs room for online ones too"
+            )
+        buffer = KeptDemonstrations(
+            replay_buffer([p.to_d3rlpy() for p in pieces], env=env),
+            replay_buffer([], cfg.buffer_capacity - demos, env=env),
+        )
+        return buffer, counts
     buffer = replay_buffer([], cfg.buffer_capacity, env=env)
     for p in pieces:
         buffer.append_episode(p.to_d3rlpy())
-    counts = {s.dataset_id: s.transitions for s in sources}
     return buffer, counts
+
+
+class KeptDemonstrations:
+    """A replay buffer whose initial demonstrations are never evicted: the demonstrations in one buffer,
+    online episodes in a FIFO buffer of the remaining capacity, and batches drawn uniformly over the union
+    (the number from the demonstrations is binomial in their share; draws from numpy's global RNG, like
+    d3rlpy's own buffers, so a checkpoint's RNG state resumes them exactly)."""
+
+    def __init__(self, demonstrations, online) -> None:
+        self.demonstrations, self.online = demonstrations, online
+        self.demo_episodes = len(demonstrations.episodes)
+
+    @property
+    def transition_count(self) -> int:
+        return self.demonstrations.transition_count + self.online.transition_count
+
+    @property
+    def episodes(self) -> list:
+        return list(self.demonstrations.episodes) + list(self.online.episodes)
+
+    def append_episode(self, episode) -> None:
+        self.online.append_episode(episode)
+
+    def sample_transition_batch(self, batch_size: int):
+        from d3rlpy.dataset import TransitionMiniBatch
+
+        share = self.demonstrations.transition_count / self.transition_count
+        k = int(np.random.binomial(batch_size, share))  # noqa: NPY002 - d3rlpy samples from the global RNG too
+        picks = [self.demonstrations.sample_transition() for _ in range(k)]
+        picks += [self.online.sample_transition() for _ in range(batch_size - k)]
+        return TransitionMiniBatch.from_transitions(picks)
 
 
 def collect_episode(env: SB1Env, sac, seed: int, steps: int):
@@ -149,12 +206,21 @@ def collect_episode(env: SB1Env, sac, seed: int, steps: int):
     return ep, float(r.sum())
 
 
+COMPLETE = "complete"  # written last into a checkpoint folder: the folder is whole
+
+
 def _save_checkpoint(path: Path, iteration: int, sac, buffer, rng: np.random.Generator) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.mkdir(parents=True, exist_ok=True)
+    """Write the checkpoint into `<path>.tmp`, mark it complete, then swap it in: the old one is moved to
+    `<path>.old` first and removed last, so at every moment one whole checkpoint exists (`_recover`)."""
+    import shutil
+
+    tmp, old = path.with_name(path.name + ".tmp"), path.with_name(path.name + ".old")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
     sac.save_model(str(tmp / "model.pt"))
     episodes = [(e.observations, e.actions, e.rewards, e.terminated) for e in buffer.episodes]
     state = {
+        "demo_episodes": getattr(buffer, "demo_episodes", None),
         "iteration": iteration,
         "grad_step": sac.grad_step,
         "episodes": episodes,
@@ -165,11 +231,22 @@ def _save_checkpoint(path: Path, iteration: int, sac, buffer, rng: np.random.Gen
     }
     with (tmp / "state.pkl").open("wb") as f:
         pickle.dump(state, f)
+    (tmp / COMPLETE).write_text(f"{iteration}\n")
     if path.exists():
-        import shutil
-
-        shutil.rmtree(path)
+        shutil.rmtree(old, ignore_errors=True)
+        path.rename(old)
     tmp.rename(path)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _recover(path: Path) -> None:
+    """Put back the whole checkpoint a kill mid-swap left as `<path>.tmp` or `<path>.old` (the newest first)."""
+    if path.exists():
+        return
+    for candidate in (path.with_name(path.name + ".tmp"), path.with_name(path.name + ".old")):
+        if (candidate / COMPLETE).exists():
+            candidate.rename(path)
+            return
 
 
 def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
@@ -179,9 +256,17 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
     sac.load_model(str(path / "model.pt"))
     with (path / "state.pkl").open("rb") as f:
         state = pickle.load(f)  # noqa: S301 - written by this trainer in this run directory
-    buffer = replay_buffer([], cfg.buffer_capacity, env=env)
-    for o, a, r, t in state["episodes"]:
-        buffer.append_episode(Episode(o, a, r, terminated=t))
+    episodes = [Episode(o, a, r, terminated=t) for o, a, r, t in state["episodes"]]
+    kept = state.get("demo_episodes")
+    if kept is not None:
+        demos = replay_buffer(episodes[:kept], env=env)
+        buffer = KeptDemonstrations(demos, replay_buffer([], cfg.buffer_capacity - demos.transition_count, env=env))
+        for e in episodes[kept:]:
+            buffer.append_episode(e)
+    else:
+        buffer = replay_buffer([], cfg.buffer_capacity, env=env)
+        for e in episodes:
+            buffer.append_episode(e)
     rng = np.random.default_rng()
     rng.bit_generator.state = state["rng"]
     np.random.set_state(state["np_random"])  # noqa: NPY002 - see _save_checkpoint
@@ -210,6 +295,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     rng = np.random.default_rng(cfg.seed)
     start = 0
+    _recover(run.checkpoint)
     if run.checkpoint.exists():
         try:
             start, buffer, rng = _load_checkpoint(run.checkpoint, sac, env, cfg)
@@ -289,6 +375,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
         "floor_usd": reference["floor"]["total_cost_usd"],
         "schedule_usd": reference["schedule"]["total_cost_usd"],
         "random_usd": reference["random"]["total_cost_usd"],
+        "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
