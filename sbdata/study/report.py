@@ -65,12 +65,16 @@ def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], lis
     return good, rejected
 
 
-def env_label(scenario: str, env: dict) -> str:
-    """What a record's numbers were measured on: fidelity, reset field (or uncalibrated) and plan scale."""
+def env_label(scenario: str, env: dict, version: str = "") -> str:
+    """What a record's numbers were measured on: fidelity, reset field (or uncalibrated) and plan scale.
+
+    Records of sbdata 0.1 (`version`) ran on the conditioned reset field, the only one it had."""
     from dataclasses import fields
 
     from sbdata.env import EnvConfig, make_config
 
+    if version.startswith("0.1.") and "reset" not in env:
+        env = {**env, "reset": "conditioned"}
     names = {f.name for f in fields(EnvConfig)}
     try:
         cfg = make_config(scenario=scenario, **{k: v for k, v in env.items() if k in names and k != "scenario"})
@@ -133,7 +137,7 @@ def merge(records: list[dict]) -> list[dict]:
             "converged_seeds": (
                 sum(_is_converged(r) for r in rs) if all("convergence" in r["summary"] for r in rs) else None
             ),
-            "measured_on": env_label(run["scenario"], run["env"]),
+            "measured_on": env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]),
             **{m: interval([c[m] for c in conv]) for m in METRICS if m != "normalised_score"},
             "normalised_score": interval([_score(r, r["summary"]["converged"]["total_cost_usd"]) for r in rs]),
             "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
@@ -154,7 +158,10 @@ def merge(records: list[dict]) -> list[dict]:
             baselines[where] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy"))
     for rs in groups.values():
         s0 = rs[0]["summary"]
-        where = (rs[0]["run"]["scenario"], env_label(rs[0]["run"]["scenario"], rs[0]["run"]["env"]))
+        where = (
+            rs[0]["run"]["scenario"],
+            env_label(rs[0]["run"]["scenario"], rs[0]["run"]["env"], rs[0]["sbdata_version"]),
+        )
         baselines.setdefault(where, (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy")))
     for (scenario, measured_on), (floor, sched, random, floor_policy) in sorted(baselines.items()):
         rows = (("schedule", sched), (f"floor ({floor_policy or 'min-action'})", floor), ("random", random))
