@@ -191,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=_HelpFormatter,
     )
     add_env_arguments(fl)
+    fl.add_argument(
+        "--date", metavar="YYYY-MM-DD", help="a day-sampling scenario's date (default: its first held-out one)"
+    )
     fl.add_argument("--json", action="store_true", help="print the result as JSON")
     fs = commands.add_parser(
         "floor-search",
@@ -425,7 +428,7 @@ def env_config(args: argparse.Namespace):
 def floor(args: argparse.Namespace) -> int:
     from sbdata.floor import format_floor, measure_floor
 
-    result = measure_floor(env_config(args))
+    result = measure_floor(env_config(args), date=args.date)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -453,10 +456,22 @@ def floor_search(args: argparse.Namespace) -> int:
     config = env_config(args)
     if config.fidelity != "zone":
         raise ValueError("floor-search searches at zone fidelity and confirms at grid: leave out --fidelity")
+    out = Path(args.out) if args.out else cache_dir()
+    if config.resolve().sample_days:
+        from sbdata.floor_search import DATE_SETTINGS, run_date_floor_search
+
+        generations = args.generations if args.generations != 150 else DATE_SETTINGS.generations
+        settings = SearchSettings(generations=generations, popsize=args.popsize, seed=args.seed)
+        result = run_date_floor_search(config, out, settings, grid=not args.no_grid, progress=True)
+        for date, r in result["dates"].items():
+            d, s = r["constrained"]["day"], r["schedule"]
+            print(
+                f"{date}: floor ${d['total_cost_usd']:.2f} (comfort {d['comfort_violation_pct']:.1f}%), "
+                f"schedule ${s['total_cost_usd']:.2f} ({s['comfort_violation_pct']:.1f}%)"
+            )
+        return 0
     settings = SearchSettings(generations=args.generations, popsize=args.popsize, seed=args.seed)
-    result = run_floor_search(
-        config, Path(args.out) if args.out else cache_dir(), settings, grid=not args.no_grid, progress=True
-    )
+    result = run_floor_search(config, out, settings, grid=not args.no_grid, progress=True)
     for kind in ("unconstrained", "constrained"):
         r = result[kind]
         d = r["day"]
@@ -480,6 +495,18 @@ def fit_zone(args: argparse.Namespace) -> int:
         changes["plan_scale"] = args.plan_scale
     scenarios = [get_scenario(name, **changes) for name in args.scenarios]
     out = Path(args.out) if args.out else cache_dir()
+    sampled = [s for s in scenarios if s.sample_days]
+    if sampled:
+        from sbdata.fit_zone import run_fit_days
+        from sbdata.scenarios import SCENARIOS
+
+        if len(sampled) != len(scenarios):
+            raise ValueError("fit day-sampling scenarios (sb1-*-days) on their own: they fit across many days")
+        for sc in sampled:
+            weeks = [w for w in SCENARIOS.values() if w.zone_network == sc.name]
+            report = run_fit_days(sc, weeks[0] if weeks else None, out, Path(args.work) if args.work else None)
+            print(json.dumps({k: v for k, v in report.items() if k != "days"}, indent=2))
+        return 0
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))
     return 0

@@ -21,7 +21,7 @@ from gymnasium.vector import VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from sbdata.observations import OBSERVATION_SETS, Readings, observation_bounds, observe, time_features
-from sbdata.scenarios import Scenario, ScenarioError, build, get_scenario, reset_field
+from sbdata.scenarios import Scenario, ScenarioError, build, day_reset_fields, get_scenario, reset_field
 from sbdata.sim.errors import SimulationError
 from sbdata.sim.physics import Physics
 from sbdata.sim.simulator import AIR_SETPOINT_LIMITS_K, WATER_SETPOINT_LIMITS_K, SimState, reset, step
@@ -187,6 +187,8 @@ class EnvCore:
         self.batch = batch
         self.n_steps = self.scenario.n_steps
         self.initial = reset_field(self.scenario, building)
+        self.dates = self.scenario.run_dates()  # day sampling: the run's dates, and each one's reset field
+        self.day_fields = day_reset_fields(self.scenario, building) if self.scenario.sample_days else None
         wl, wh = self.scenario.water_bounds_k
         al, ah = self.scenario.air_bounds_k
         self.action_low = np.array([wl, al])
@@ -218,13 +220,39 @@ class EnvCore:
 
     # --- reset and step ----------------------------------------------------------------------
 
-    def reset(self, seeds: list[int]) -> np.ndarray:
-        """New episodes, one per seed (it drives that episode's occupants and shuffle); their observations."""
+    def episode_dates(self, seeds: list[int], dates: list[str] | None = None) -> list[str] | None:
+        """Each episode's date: `dates` if given (any of the sampled dates, training or held out), else drawn
+        from the seed among the training dates; None for a scenario without day sampling."""
+        sc = self.scenario
+        if not sc.sample_days:
+            if dates is not None:
+                raise ScenarioError(f"{sc.name} has no day sampling: its episodes start {sc.start_local}")
+            return None
+        if dates is None:
+            return [sc.episode_date(s) for s in seeds]
+        dates = [str(d) for d in dates]
+        if len(dates) != len(seeds):
+            raise ScenarioError(f"need one date per episode: got {len(dates)} dates for {len(seeds)} episodes")
+        allowed = sc.sampled_dates()
+        bad = [d for d in dates if d not in allowed]
+        if bad:
+            raise ScenarioError(f"{bad[0]} is not one of {sc.name}'s days ({allowed[0]} to {allowed[-1]})")
+        return dates
+
+    def reset(self, seeds: list[int], dates: list[str] | None = None) -> np.ndarray:
+        """New episodes, one per seed (it drives that episode's occupants and shuffle, and with day sampling
+        its date unless `dates` name them); their observations."""
+        dates = self.episode_dates(seeds, dates)
+        start, initial = self.scenario.start_utc, self.initial
+        if dates is not None:
+            start = np.array([self.scenario.date_start_utc(d) for d in dates])
+            initial = self.day_fields[[self.dates.index(d) for d in dates]]
+        self.episode_date = dates
         s = self.state = reset(
             self.building,
-            self.scenario.start_utc,
+            start,
             len(seeds),
-            self.initial,
+            initial,
             seeds=seeds,
             n_steps=self.n_steps,
             occupancy_seeds=seeds,
@@ -381,7 +409,8 @@ class SB1Env(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         episode_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
-        obs = self.core.reset([episode_seed])
+        date = (options or {}).get("date")
+        obs = self.core.reset([episode_seed], None if date is None else [date])
         info = {"episode_seed": episode_seed, "local_time": _local_time(float(self.core.state.t[0]))}
         return obs[0], info
 
@@ -435,10 +464,10 @@ class SB1VectorEnv(VectorEnv):
         episode = [
             int(s) if s is not None else int(r.integers(2**31 - 1)) for s, r in zip(seeds, self._rngs, strict=True)
         ]
-        return self._reset_episodes(episode)
+        return self._reset_episodes(episode, (options or {}).get("dates"))
 
-    def _reset_episodes(self, episode: list[int]) -> tuple[np.ndarray, dict]:
-        obs = self.core.reset(episode)
+    def _reset_episodes(self, episode: list[int], dates: list[str] | None = None) -> tuple[np.ndarray, dict]:
+        obs = self.core.reset(episode, dates)
         self._autoreset[:] = False
         info = {"episode_seed": np.array(episode), "local_time": _local_times(self.core.state.t)}
         return obs.copy(), _with_masks(info, self.num_envs)

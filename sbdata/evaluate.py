@@ -8,7 +8,7 @@ clock to actions, and returns one `DayTotals` per episode: cost split into elect
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -41,15 +41,22 @@ class DayTotals:
     electricity_cost_capped_usd: float  # with sbsim's 160 kW cap: what the reward's C2 term sees
     steps: int
     seed: int
+    date: str | None = None  # the episode's start date, for a day-sampling scenario
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if out["date"] is None:
+            del out["date"]
+        return out
 
 
-def run_episodes(config: EnvConfig, policy: ActionPolicy, seeds: list[int]) -> list[DayTotals]:
-    """One full episode per seed, all stepped together; returns their totals in seed order."""
-    env = SB1VectorEnv(num_envs=len(seeds), **asdict(config))
-    obs, _ = env.reset(seed=list(seeds))
+def run_episodes(
+    config: EnvConfig, policy: ActionPolicy, seeds: list[int], dates: list[str] | None = None
+) -> list[DayTotals]:
+    """One full episode per seed (on `dates`, for a day-sampling scenario), all stepped together; returns
+    their totals in seed order."""
+    env = SB1VectorEnv(num_envs=len(seeds), **{f.name: getattr(config, f.name) for f in fields(config)})
+    obs, _ = env.reset(seed=list(seeds), options=None if dates is None else {"dates": list(dates)})
     b = len(seeds)
     sums = {k: np.zeros(b) for k in ("elec", "gas", "fans", "ahu", "pump", "co2", "ret", "viol", "occ", "capped")}
     energy = {k: np.zeros(b) for k in ("fans", "ahu", "pump", "gas")}
@@ -93,6 +100,7 @@ def run_episodes(config: EnvConfig, policy: ActionPolicy, seeds: list[int]) -> l
             electricity_cost_capped_usd=float(sums["capped"][i]),
             steps=env.core.n_steps,
             seed=int(seeds[i]),
+            date=None if env.core.episode_date is None else env.core.episode_date[i],
         )
         for i in range(b)
     ]

@@ -24,7 +24,7 @@ from sbdata.agents import Agent, checked_actions
 from sbdata.env import EnvConfig
 from sbdata.evaluate import run_episodes
 from sbdata.intervals import interval
-from sbdata.references import reference_days, scored
+from sbdata.references import evaluation_dates, reference_days, scored, training_dates
 from sbdata.scenarios import held_out_seeds
 
 HELD_OUT = 10
@@ -32,9 +32,18 @@ SCHEMA = Path(__file__).resolve().parents[1] / "eval" / "record.schema.json"
 
 
 def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, progress: bool = False) -> dict:
-    """The agent's record: evaluation-day and held-out metrics, each against its own reference days."""
+    """The agent's record: evaluation-day and held-out metrics, each against its own reference days.
+
+    For a day-sampling scenario the held-out days are its held-out dates (evaluation seed's occupants),
+    the "evaluation day" their mean, and the record also carries the training dates' days."""
     scenario = config.resolve()
-    seeds = [scenario.evaluation_seed, *held_out_seeds(n_held_out)]
+    held_dates = evaluation_dates(config)
+    if held_dates is None:
+        seeds, dates = [scenario.evaluation_seed, *held_out_seeds(n_held_out)], None
+    else:
+        train = training_dates(config)
+        dates = held_dates + train
+        seeds = [scenario.evaluation_seed] * len(dates)
     step = {"k": 0}
 
     def policy(obs, t_utc):
@@ -43,17 +52,25 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
 
     if progress:
         print(f"running {agent.spec} on {len(seeds)} days ({measured_on(config)})...", file=sys.stderr)
-    days = run_episodes(config, policy, seeds)
+    days = run_episodes(config, policy, seeds, dates)
     references = [
-        reference_days(config, day.seed)
+        reference_days(config, day.seed, day.date)
         for day in tqdm(days, disable=not progress, file=sys.stderr, unit="day", desc="reference days")
     ]
     scored_days = [
         {**scored(day.to_dict(), ref), "seed": day.seed, "floor_usd": ref["floor"]["total_cost_usd"]}
         for day, ref in zip(days, references, strict=True)
     ]
-    evaluation_day, held = scored_days[0], scored_days[1:]
-    reference = references[0]
+    training = None
+    if held_dates is None:
+        evaluation_day, held = scored_days[0], scored_days[1:]
+        reference = references[0]
+    else:
+        n = len(held_dates)
+        held, training = scored_days[:n], scored_days[n:]
+        reference = {k: mean_day_dicts([r[k] for r in references[:n]]) for k in ("floor", "schedule", "random")}
+        reference["floor_policy"] = references[0]["floor_policy"]
+        evaluation_day = {**scored(mean_day_dicts(held), reference), "dates": held_dates}
     env = {k: v for k, v in asdict(config).items() if k != "scenario"}
     identity = json.dumps([agent.spec, agent.sha256, scenario.name, env, n_held_out], sort_keys=True, default=str)
     record = {
@@ -75,13 +92,8 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
             "best": evaluation_day,
             "last": evaluation_day,
             "evaluation_day": evaluation_day,
-            "held_out": {
-                "seeds": [d["seed"] for d in held],
-                "days": held,
-                "total_cost_usd": interval([d["total_cost_usd"] for d in held]),
-                "comfort_violation_pct": interval([d["comfort_violation_pct"] for d in held]),
-                "gap_to_floor_pct": interval([d["gap_to_floor_pct"] for d in held]),
-            },
+            "held_out": _days(held),
+            **({} if training is None else {"training_days": _days(training)}),
             "floor_usd": reference["floor"]["total_cost_usd"],
             "schedule_usd": reference["schedule"]["total_cost_usd"],
             "random_usd": reference["random"]["total_cost_usd"],
@@ -92,6 +104,31 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
     }
     jsonschema.validate(record, json.loads(SCHEMA.read_text()))
     return record
+
+
+def _days(days: list[dict]) -> dict:
+    """Per-day records with the intervals of their cost, comfort and gap (and their dates, when they have)."""
+    out = {
+        "seeds": [d["seed"] for d in days],
+        "days": days,
+        "total_cost_usd": interval([d["total_cost_usd"] for d in days]),
+        "comfort_violation_pct": interval([d["comfort_violation_pct"] for d in days]),
+        "gap_to_floor_pct": interval([d["gap_to_floor_pct"] for d in days]),
+    }
+    if days and "date" in days[0]:
+        out["dates"] = [d["date"] for d in days]
+    return out
+
+
+def mean_day_dicts(rows: list[dict]) -> dict:
+    """The field-wise mean of day dicts (numbers only)."""
+    import numpy as np
+
+    return {
+        k: float(np.mean([r[k] for r in rows]))
+        for k, v in rows[0].items()
+        if isinstance(v, int | float) and k != "seed"
+    }
 
 
 def measured_on(config: EnvConfig) -> str:
@@ -106,6 +143,23 @@ def measured_on(config: EnvConfig) -> str:
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "-" for c in name).strip("-") or "agent"
+
+
+def _training_line(t: dict) -> str:
+    cost, gap = t["total_cost_usd"]["mean"], t["gap_to_floor_pct"]["mean"]
+    return f"training days ({_held_label(t)}): ${cost:.2f}, gap to each day's floor {gap:+.2f}%"
+
+
+def _day_label(d: dict) -> str:
+    if "dates" in d:
+        return f"mean of the {len(d['dates'])} held-out dates (occupancy seed 17321)"
+    return f"evaluation day (occupancy seed {d['seed']})"
+
+
+def _held_label(h: dict) -> str:
+    if "dates" in h:
+        return f"{len(h['dates'])} dates, {h['dates'][0]} to {h['dates'][-1]}"
+    return f"{len(h['seeds'])} occupancy seeds from {h['seeds'][0]}"
 
 
 def format_record(record: dict) -> str:
@@ -126,7 +180,7 @@ def format_record(record: dict) -> str:
         warning
         + [
             f"agent {record['policy']['spec']} ({record['policy']['kind']}), measured on {s['measured_on']}",
-            f"evaluation day (occupancy seed {d['seed']}): ${d['total_cost_usd']:.2f} = electricity "
+            f"{_day_label(d)}: ${d['total_cost_usd']:.2f} = electricity "
             f"${d['electricity_cost_usd']:.2f} (fans ${d['fans_cost_usd']:.2f}, AHU ${d['ahu_thermal_cost_usd']:.2f}, "
             f"pump ${d['pump_cost_usd']:.2f}) + gas ${d['gas_cost_usd']:.2f}; {d['co2_kg']:.1f} kg CO2; "
             f"comfort violations {d['comfort_violation_pct']:.1f}% of occupied zone-steps",
@@ -134,8 +188,9 @@ def format_record(record: dict) -> str:
             f"random ${s['random_usd']:.2f} "
             f"(same day): gap to floor {d['gap_to_floor_usd']:+.2f} USD ({d['gap_to_floor_pct']:+.2f}%), "
             f"normalised score {score} (0 random, 100 floor)",
-            f"held-out days ({len(h['seeds'])} occupancy seeds from {h['seeds'][0]}): ${cost['mean']:.2f}{ci} "
+            f"held-out days ({_held_label(h)}): ${cost['mean']:.2f}{ci} "
             f"(mean ± 95% CI), gap to each day's floor {h['gap_to_floor_pct']['mean']:+.2f}%, "
             f"comfort {h['comfort_violation_pct']['mean']:.1f}%",
         ]
+        + ([_training_line(s["training_days"])] if "training_days" in s else [])
     )

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.scenarios import Scenario, grid_reset_field
+from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
 from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.zone_fit import RecordPolicy, Trajectory, fit, record
@@ -48,17 +48,19 @@ def fit_policies(seed: int = 0) -> list[RecordPolicy]:
 def closed_loop(
     building: Building, start_utc: float, initial, policies: list[RecordPolicy], n_steps: int
 ) -> dict[str, np.ndarray]:
-    """Run `building` with one policy per building; zone temperatures (N, B, Z), cost and CO2 per day (B,)."""
+    """Run `building` with one policy per building: zone temperatures (N, B, Z), cost and CO2 over the run
+    (B,), and each step's cost (N, B)."""
     b = len(policies)
     state = reset(building, start_utc, b, initial, seeds=list(range(b)), n_steps=n_steps)
-    zones, cost, co2 = [], np.zeros(b), np.zeros(b)
+    zones, steps, co2 = [], [], np.zeros(b)
     for k in range(n_steps):
         acts = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
         o = step(building, state, np.concatenate([a[0] for a in acts]), np.concatenate([a[1] for a in acts]))
         zones.append(o["zone_temp_post"])
-        cost += o["electricity_cost_usd"] + o["gas_cost_usd"]
+        steps.append(o["electricity_cost_usd"] + o["gas_cost_usd"])
         co2 += o["co2_kg"]
-    return {"zone_temp": np.stack(zones), "cost_usd": cost, "co2_kg": co2}
+    step_cost = np.stack(steps)
+    return {"zone_temp": np.stack(zones), "cost_usd": step_cost.sum(axis=0), "co2_kg": co2, "step_cost_usd": step_cost}
 
 
 def _recorded_day(sc: Scenario, grid, label: str, initial, work_dir: Path | None, progress: bool) -> Trajectory:
@@ -130,5 +132,94 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
     kinds = {s.reset for s in scenarios if s.calibrated}
     suffix = "" if kinds <= {"conditioned"} else "-" + "-".join(sorted(kinds))
     path = out_dir / "zone" / f"{scenarios[0].plan_key()}{suffix}-report.json"
+    path.write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+FIT_DAYS = 8  # training dates a day-sampling scenario's network is fitted on
+
+
+def _concat(trajectories: list[Trajectory]) -> Trajectory:
+    """Recorded days side by side: one trajectory of all their buildings (axis 1)."""
+    return Trajectory(**{f: np.concatenate([getattr(t, f) for t in trajectories], axis=1) for f in Trajectory.fields()})
+
+
+def _check_day(zone_building, grid_traj: Trajectory, start_utc: float, initial, model, n_steps: int) -> list[dict]:
+    """Closed-loop zone-fidelity runs of the fitting policies against a recorded grid day (or week)."""
+    init = model.field_to_nodes(initial)[0]
+    zone_run = closed_loop(zone_building, start_utc, init, fit_policies(), n_steps)
+    err = zone_run["zone_temp"] - grid_traj.zone_post
+    grid_cost = grid_traj.cost_usd.sum(axis=0)
+    rows = []
+    for b, policy in enumerate(POLICY_NAMES):
+        row = {
+            "policy": policy,
+            "zone_temp_rmse_k": float(np.sqrt((err[:, b] ** 2).mean())),
+            "zone_temp_max_abs_k": float(np.abs(err[:, b]).max()),
+            "grid_cost_usd": float(grid_cost[b]),
+            "zone_cost_usd": float(zone_run["cost_usd"][b]),
+            "cost_rel_err": float(zone_run["cost_usd"][b] / grid_cost[b] - 1.0),
+        }
+        if n_steps > STEPS_PER_DAY:  # a week: the worst of its days too
+            days = n_steps // STEPS_PER_DAY
+            g = grid_traj.cost_usd[:, b].reshape(days, STEPS_PER_DAY).sum(axis=1)
+            z = zone_run["step_cost_usd"][:, b].reshape(days, STEPS_PER_DAY).sum(axis=1)
+            e = err[:, b].reshape(days, STEPS_PER_DAY, -1)
+            row["worst_day_rmse_k"] = float(np.sqrt((e**2).mean(axis=(1, 2))).max())
+            row["worst_day_cost_rel_err"] = float(np.abs(z / g - 1.0).max())
+        rows.append(row)
+    return rows
+
+
+def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
+                 progress: bool = True) -> dict:  # fmt: skip
+    """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
+    the grid on every held-out date and, with `week`, on the whole week after them (held out)."""
+    from sbdata.scenarios import grid_run_fields
+
+    clock = time.perf_counter()
+    grid = build_building(scenario, fidelity="grid")
+    fields = grid_run_fields(scenario, progress=progress)
+    dates = scenario.run_dates()
+    train = scenario.training_dates()
+    fit_dates = [train[i] for i in np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)]
+
+    def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
+        saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}.npz"
+        if saved is not None and saved.exists():
+            with np.load(saved) as d:
+                return Trajectory(**{f: d[f] for f in Trajectory.fields()})
+        start = scenario.date_start_utc(date)
+        traj = record(grid, start, fields[dates.index(date)], fit_policies(), n_steps, progress=progress)
+        if saved is not None:
+            saved.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(saved, **{f: getattr(traj, f) for f in Trajectory.fields()})
+        return traj
+
+    params = fit(
+        grid,
+        _concat([recorded(d) for d in fit_dates]),
+        meta={"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"},
+    )
+    name = scenario.network_name()
+    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
+    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
+    params.save(out_dir / "zone" / f"{name}.npz")
+    model = ZoneModel.from_params(params, grid.floorplan)
+    np.savez_compressed(out_dir / "reset" / f"{scenario.reset_key()}.npz", nodes=model.field_to_nodes(fields))
+    zone_building = build_building(scenario, fidelity="zone", zone_params=params)
+    report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "days": []}
+    for date in fit_dates + scenario.held_out_dates():
+        rows = _check_day(zone_building, recorded(date), scenario.date_start_utc(date), fields[dates.index(date)],
+                          model, STEPS_PER_DAY)  # fmt: skip
+        for row in rows:
+            report["days"].append({"date": date, "used_in_fit": date in fit_dates, **row})
+    if week is not None:
+        start = week.start_local[:10]
+        rows = _check_day(zone_building, recorded(start, week.n_steps), week.start_utc, fields[dates.index(start)],
+                          model, week.n_steps)  # fmt: skip
+        report["week"] = {"scenario": week.name, "start": start, "rows": rows}
+    report["wall_time_s"] = time.perf_counter() - clock
+    path = out_dir / "zone" / f"{name}-report.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
     return report

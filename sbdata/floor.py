@@ -36,17 +36,23 @@ ROWS = (
 )
 
 
-def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
+def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None = None) -> dict:
     """Every row's totals (or its error), the searched floors, and the gap of each row to the floor.
 
     Costs in USD/day. The floor is the constrained searched floor where one was searched for this
     building and day (`sbdata floor-search`), else min-action. scan: add the best-constant row
-    (40 days); by default only at zone fidelity, where it takes a second.
+    (40 days); by default only at zone fidelity, where it takes a second. A day-sampling scenario is
+    measured on `date` (default: its first held-out date).
     """
     from sbdata.floor_search import hourly_policy, load_floors
 
     scenario = config.resolve()
     seed = scenario.evaluation_seed
+    if scenario.sample_days:
+        date = date or scenario.held_out_dates()[0]
+    elif date is not None:
+        raise ValueError(f"--date applies to day-sampling scenarios; {scenario.name} has one day")
+    dates = None if date is None else [date]
     rows = []
     for label, policy_name, water_low in ROWS:
         cfg = config
@@ -57,20 +63,22 @@ def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
         policy = make_policy(policy_name, bounds, utc_offset_h=utc_offset_hours(sc.start_utc))
         row = {"row": label, "policy": policy_name, "water_bounds_k": list(sc.water_bounds_k)}
         try:
-            row.update(run_episodes(cfg, policy, [seed])[0].to_dict())
+            row.update(run_episodes(cfg, policy, [seed], dates)[0].to_dict())
         except WaterBelowOutsideError as exc:
             row["error"] = str(exc)
         rows.append(row)
     if config.fidelity == "zone" if scan is None else scan:
-        rows.append(best_constant(config))
+        rows.append(best_constant(config, date))
     floors = load_floors(config)
+    if floors is not None and "dates" in floors:  # per date: the constrained floor of `date`, if searched
+        floors = floors["dates"].get(date)
     bounds = Bounds(scenario.water_bounds_k, scenario.air_bounds_k)
     for kind in ("unconstrained", "constrained"):
-        if floors is None:
+        if floors is None or kind not in floors:
             continue
         found = floors[kind]
         limit = found["comfort_limit_pct"]
-        day = run_episodes(config, hourly_policy(found["water_k"], found["air_k"], bounds), [seed])[0]
+        day = run_episodes(config, hourly_policy(found["water_k"], found["air_k"], bounds), [seed], dates)[0]
         rows.append(
             {
                 "row": f"searched-{kind}",
@@ -81,7 +89,7 @@ def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
             }
         )
     by = {r["row"]: r for r in rows}
-    floor_row = by["searched-constrained"] if floors is not None else by["min-action"]
+    floor_row = by.get("searched-constrained", by["min-action"])
     floor = floor_row["total_cost_usd"]
     for r in rows:
         if "total_cost_usd" in r:
@@ -103,11 +111,11 @@ def measure_floor(config: EnvConfig, scan: bool | None = None) -> dict:
         "reset": scenario.reset if scenario.calibrated else f"uniform {scenario.uniform_reset_k:g} K",
         "physics": scenario.physics,
         "evaluation_seed": seed,
-        "start_local": scenario.start_local,
+        "start_local": scenario.start_local if date is None else f"{date}T00:00",
         "days": scenario.days,
         "floor_row": floor_row["row"],
         "floor_usd_per_day": floor / scenario.days,
-        "searched": None if floors is None else {k: floors[k] for k in ("unconstrained", "constrained")},
+        "searched": None if floors is None else {k: floors[k] for k in ("unconstrained", "constrained") if k in floors},
         "beats_the_floor": beaten,
         "rows": rows,
         "note": "costs are true costs; sbsim's 160 kW cap applies only inside the reward's C2 term "
@@ -122,25 +130,26 @@ SCAN_WATER_K = np.arange(310.0, 355.1, 5.0)
 SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
 
 
-def _scan(config: EnvConfig):
+def _scan(config: EnvConfig, date: str | None = None):
     sc = config.resolve()
     water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, SCAN_AIR_K, indexing="ij"))
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
     actions = bounds.to_action(water, air)
-    days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water))
+    dates = None if date is None else [date] * len(water)
+    days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water), dates)
     return water, air, days, int(np.argmin([d.total_cost_usd for d in days]))
 
 
-def best_constant_setpoints(config: EnvConfig) -> tuple[float, float]:
-    """The (water, air) setpoints (K) of the cheapest constant policy of the scan."""
-    water, air, _, best = _scan(config)
+def best_constant_setpoints(config: EnvConfig, date: str | None = None) -> tuple[float, float]:
+    """The (water, air) setpoints (K) of the cheapest constant policy of the scan (on `date`)."""
+    water, air, _, best = _scan(config, date)
     return float(water[best]), float(air[best])
 
 
-def best_constant(config: EnvConfig) -> dict:
+def best_constant(config: EnvConfig, date: str | None = None) -> dict:
     """The cheapest constant setpoints of the scan, all days run side by side in one vector env."""
     sc = config.resolve()
-    water, air, days, best = _scan(config)
+    water, air, days, best = _scan(config, date)
     return {
         "row": "best-constant",
         "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)})",

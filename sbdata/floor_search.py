@@ -50,6 +50,25 @@ def hourly_policy(water_k: np.ndarray, air_k: np.ndarray, bounds: Bounds) -> Pol
     return policy
 
 
+def dated_hourly_policy(table: dict[str, tuple], bounds: Bounds) -> Policy:
+    """Per local date, its own 24 hourly native setpoints: `table[date] = (water_k, air_k)`."""
+    from datetime import date
+
+    actions = {
+        date.fromisoformat(d).toordinal(): bounds.to_action(np.asarray(w, np.float64), np.asarray(a, np.float64))
+        for d, (w, a) in table.items()
+    }
+
+    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
+        f = local_fields(np.asarray(t_utc, np.float64), TIME_ZONE)
+        missing = sorted({int(o) for o in f["ordinal"]} - set(actions))
+        if missing:
+            raise ValueError(f"no searched floor for {date.fromordinal(missing[0]).isoformat()}")
+        return np.stack([actions[int(o)][h] for o, h in zip(f["ordinal"], f["hour"], strict=True)])
+
+    return policy
+
+
 def _batched(candidates: np.ndarray) -> Policy:
     """One hourly schedule per building: candidates (B, 24, 2) in [-1, 1]."""
 
@@ -68,18 +87,19 @@ def to_native(x: np.ndarray, bounds: Bounds) -> tuple[np.ndarray, np.ndarray]:
     return w0 + (a[:, 0] + 1.0) * 0.5 * (w1 - w0), a0 + (a[:, 1] + 1.0) * 0.5 * (a1 - a0)
 
 
-def evaluate_candidates(config: EnvConfig, xs: np.ndarray, seed: int) -> list[DayTotals]:
-    """Each candidate's day on occupancy seed `seed`, all side by side in one vector env."""
+def evaluate_candidates(config: EnvConfig, xs: np.ndarray, seed: int, date: str | None = None) -> list[DayTotals]:
+    """Each candidate's day on occupancy seed `seed` (and `date`), all side by side in one vector env."""
     candidates = np.clip(np.asarray(xs, np.float64).reshape(len(xs), HOURS, 2), -1.0, 1.0)
-    return run_episodes(config, _batched(candidates), [seed] * len(candidates))
+    dates = None if date is None else [date] * len(candidates)
+    return run_episodes(config, _batched(candidates), [seed] * len(candidates), dates)
 
 
-def _start_points(config: EnvConfig, bounds: Bounds) -> dict[str, np.ndarray]:
+def _start_points(config: EnvConfig, bounds: Bounds, date: str | None = None) -> dict[str, np.ndarray]:
     from sbdata.floor import best_constant_setpoints
 
     hour = np.arange(HOURS)
-    on = (hour >= 6) & (hour < 19)  # the schedule's comfort hours (the scenarios' days are weekdays)
-    water, air = best_constant_setpoints(config)
+    on = (hour >= 6) & (hour < 19)  # the schedule's comfort hours (weekday hours: a start point only)
+    water, air = best_constant_setpoints(config, date)
     points = {
         "min-action": np.full(2 * HOURS, -1.0),
         "best-constant": bounds.to_action(np.full(HOURS, water), np.full(HOURS, air)).ravel(),
@@ -95,8 +115,10 @@ def search_floor(
     comfort_limit_pct: float | None,
     settings: SearchSettings = SearchSettings(),
     progress: bool = False,
+    date: str | None = None,
 ) -> dict:
-    """The cheapest hourly schedule CMA-ES finds (with comfort <= `comfort_limit_pct` when given).
+    """The cheapest hourly schedule CMA-ES finds (with comfort <= `comfort_limit_pct` when given), on
+    the scenario's evaluation day or, for a day-sampling scenario, on `date`.
 
     Returns the winner (hourly native setpoints, its day's totals), the injected start points' days,
     and the search's settings and history (best objective per generation, over all runs).
@@ -111,8 +133,10 @@ def search_floor(
         over = 0.0 if comfort_limit_pct is None else max(0.0, day.comfort_violation_pct - comfort_limit_pct)
         return day.total_cost_usd + PENALTY_USD_PER_PCT * over
 
-    starts = _start_points(config, bounds)
-    start_days = dict(zip(starts, evaluate_candidates(config, np.stack(list(starts.values())), seed), strict=True))
+    starts = _start_points(config, bounds, date)
+    start_days = dict(
+        zip(starts, evaluate_candidates(config, np.stack(list(starts.values())), seed, date), strict=True)
+    )
     first = min(starts, key=lambda k: objective(start_days[k]))
     best_x, best_f = starts[first].copy(), objective(start_days[first])
     history = []
@@ -131,7 +155,7 @@ def search_floor(
             if not injected:  # the start points compete in the first generation
                 xs[: len(starts)] = [np.clip(x, -1.0, 1.0) for x in starts.values()]
                 injected = True
-            fs = [objective(d) for d in evaluate_candidates(config, np.stack(xs), seed)]
+            fs = [objective(d) for d in evaluate_candidates(config, np.stack(xs), seed, date)]
             es.tell(xs, fs)
             i = int(np.argmin(fs))
             if fs[i] < best_f:
@@ -142,7 +166,7 @@ def search_floor(
         evaluations += int(es.countevals)
     bar.close()
     water, air = to_native(best_x, bounds)
-    day = evaluate_candidates(config, best_x[None], seed)[0]
+    day = evaluate_candidates(config, best_x[None], seed, date)[0]
     return {
         "kind": label,
         "comfort_limit_pct": comfort_limit_pct,
@@ -195,7 +219,7 @@ def load_floors(config: EnvConfig) -> dict | None:
     return None if path is None else read_json(path, "searched floor")
 
 
-def confirm_on_grid(config: EnvConfig, found: dict) -> dict:
+def confirm_on_grid(config: EnvConfig, found: dict, date: str | None = None) -> dict:
     """The searched schedule's day at grid fidelity, beside min-action and the schedule there."""
     from dataclasses import replace
 
@@ -204,13 +228,46 @@ def confirm_on_grid(config: EnvConfig, found: dict) -> dict:
     grid = replace(config, fidelity="grid")
     sc = grid.resolve()
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
-    seed = sc.evaluation_seed
+    seed, dates = sc.evaluation_seed, None if date is None else [date]
     days = {
-        "searched": run_episodes(grid, hourly_policy(found["water_k"], found["air_k"], bounds), [seed])[0],
-        "min-action": run_episodes(grid, rule_policy("min-action", grid), [seed])[0],
-        "schedule": run_episodes(grid, rule_policy("schedule", grid), [seed])[0],
+        "searched": run_episodes(grid, hourly_policy(found["water_k"], found["air_k"], bounds), [seed], dates)[0],
+        "min-action": run_episodes(grid, rule_policy("min-action", grid), [seed], dates)[0],
+        "schedule": run_episodes(grid, rule_policy("schedule", grid), [seed], dates)[0],
     }
     return {k: d.to_dict() for k, d in days.items()}
+
+
+DATE_SETTINGS = SearchSettings(generations=40)  # per date of a day-sampling scenario: 14 dates to search
+
+
+def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings = DATE_SETTINGS, grid: bool = True,
+                          progress: bool = False) -> dict:  # fmt: skip
+    """The constrained floor of every date a day-sampling scenario evaluates on (its held-out dates and its
+    training-day evaluation dates), each against that date's schedule comfort; the held-out ones confirmed
+    at grid fidelity when `grid`. Written like `run_floor_search`'s, with the floors under "dates"."""
+    from sbdata import __version__
+    from sbdata.jsonfiles import write_json
+    from sbdata.references import evaluation_dates, rule_policy, training_dates
+
+    sc = config.resolve()
+    held = evaluation_dates(config)
+    result = {
+        "scenario": sc.name,
+        "digest": scenario_digest(config),
+        "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}, per date",
+        "dates": {},
+        "sbdata_version": __version__,
+    }
+    for date in tqdm(held + training_dates(config), disable=not progress, file=sys.stderr, unit="date"):
+        schedule = run_episodes(config, rule_policy("schedule", config), [sc.evaluation_seed], [date])[0]
+        found = search_floor(config, schedule.comfort_violation_pct, settings, False, date)
+        if grid and date in held:
+            found["grid"] = confirm_on_grid(config, found, date)
+        result["dates"][date] = {"schedule": schedule.to_dict(), "constrained": found}
+    path = floor_path(config, out_base)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, result)
+    return result
 
 
 def run_floor_search(config: EnvConfig, out_base, settings: SearchSettings = SearchSettings(), grid: bool = True,

@@ -31,33 +31,68 @@ def rule_policy(name: str, config: EnvConfig, seed: int = 0):
 
 def mean_day(days: list[DayTotals]) -> dict:
     """The field-wise mean of several days' totals (a dict like `DayTotals.to_dict()`)."""
-    out = {k: float(np.mean([getattr(d, k) for d in days])) for k in days[0].to_dict() if k not in ("steps", "seed")}
+    skip = ("steps", "seed", "date")
+    out = {k: float(np.mean([getattr(d, k) for d in days])) for k in days[0].to_dict() if k not in skip}
     return {**out, "steps": days[0].steps, "seed": days[0].seed}
 
 
-def floor_policy_name(config: EnvConfig) -> str:
-    """ "floor" (the searched floor, comfort no worse than the schedule's) where one was searched for this
-    building and day (`sbdata floor-search`), else "min-action"."""
+def evaluation_dates(config: EnvConfig) -> list[str] | None:
+    """The days evaluations run on: a day-sampling scenario's held-out dates, else None (its one start)."""
+    sc = config.resolve()
+    return sc.held_out_dates() if sc.sample_days else None
+
+
+def training_dates(config: EnvConfig, n: int = 7) -> list[str] | None:
+    """`n` of a day-sampling scenario's training dates, evenly spread, for the training-day evaluation."""
+    sc = config.resolve()
+    if not sc.sample_days:
+        return None
+    dates = sc.training_dates()
+    return [dates[i] for i in np.linspace(0, len(dates) - 1, min(n, len(dates))).round().astype(int)]
+
+
+def floor_policy_name(config: EnvConfig, date: str | None = None) -> str:
+    """The floor's policy: "floor" (the searched floor, comfort no worse than the schedule's) where one was
+    searched for this building and day (for a day-sampling scenario: for `date`; `sbdata floor-search`),
+    else "min-action"."""
     from sbdata.floor_search import load_floors
 
-    return "floor" if load_floors(config) is not None else "min-action"
+    floors = load_floors(config)
+    if floors is None or ("dates" in floors and date not in floors["dates"]):
+        return "min-action"
+    return "floor"
 
 
-def reference_days(config: EnvConfig, seed: int | None = None) -> dict:
+def reference_days(config: EnvConfig, seed: int | None = None, date: str | None = None) -> dict:
     """{"floor", "schedule", "random", "floor_policy"}: each a day's totals (a dict) on occupancy seed
-    `seed` (default: the scenario's evaluation seed); "random" is the mean over `RANDOM_SEEDS` policy
-    seeds; "floor_policy" names the policy of "floor" (`floor_policy_name`)."""
+    `seed` (default: the scenario's evaluation seed) and, for a day-sampling scenario, on `date`;
+    "random" is the mean over `RANDOM_SEEDS` policy seeds; "floor_policy" names the policy of "floor"
+    (`floor_policy_name`)."""
     seed = config.resolve().evaluation_seed if seed is None else seed
-    floor_policy = floor_policy_name(config)
-    floor = run_episodes(config, rule_policy(floor_policy, config), [seed])[0]
-    schedule = run_episodes(config, rule_policy("schedule", config), [seed])[0]
-    random = [run_episodes(config, rule_policy("random", config, seed=s), [seed])[0] for s in range(RANDOM_SEEDS)]
+    dates = None if date is None else [date]
+    floor_policy = floor_policy_name(config, date)
+    floor = run_episodes(config, rule_policy(floor_policy, config), [seed], dates)[0]
+    schedule = run_episodes(config, rule_policy("schedule", config), [seed], dates)[0]
+    random = [
+        run_episodes(config, rule_policy("random", config, seed=s), [seed], dates)[0] for s in range(RANDOM_SEEDS)
+    ]
     return {
         "floor": floor.to_dict(),
         "schedule": schedule.to_dict(),
-        "random": mean_day(random),
+        "random": {**mean_day(random), **({"date": date} if date else {})},
         "floor_policy": floor_policy,
     }
+
+
+def mean_references(config: EnvConfig, dates: list[str], seed: int | None = None) -> dict:
+    """`reference_days` of every date, averaged field-wise (the per-date days under "days")."""
+    days = [reference_days(config, seed, d) for d in dates]
+    out = {k: _mean_dicts([r[k] for r in days]) for k in ("floor", "schedule", "random")}
+    return {**out, "floor_policy": days[0]["floor_policy"], "dates": list(dates), "days": days}
+
+
+def _mean_dicts(rows: list[dict]) -> dict:
+    return {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k not in ("steps", "seed", "date")}
 
 
 def normalised_score(cost_usd: float, floor_usd: float, random_usd: float) -> float | None:

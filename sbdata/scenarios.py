@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import os
 from dataclasses import dataclass
+from datetime import date, timedelta
 from functools import lru_cache
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from sbdata.sim.clock import parse_time, utc_offset_hours
 from sbdata.sim.physics import Physics
 from sbdata.sim.plan_generator import SB1Layout, generate_sb1_plan
 from sbdata.sim.simulator import Building, make_building
-from sbdata.sim.weather import ReplayWeather, SinusoidWeather, Weather
+from sbdata.sim.weather import DailyWeather, ReplayWeather, SinusoidWeather, Weather
 from sbdata.sim.zone_model import ZoneParams
 
 TIME_ZONE = "US/Pacific"
@@ -47,6 +48,13 @@ class Scenario:
     sinusoid_k: tuple[float, float]  # outdoor low at local midnight, high at local noon
     days: int = 1
     weather_csv: str | None = None  # an sbsim-format replay file instead of the sinusoid
+    weather_model: str = "sinusoid"  # "sinusoid" (every day alike) or "daily" (`DailyWeather` around it)
+    weather_seed: int = 0  # the daily model's draws
+    run_start: str | None = None  # reset fields from one continuous run of the building from this local date
+    run_days: int = 0  # days that run covers (after its spin-up); the scenario's days lie within it
+    sample_days: int = 0  # > 0: each episode starts on one of the run's first `sample_days` days
+    held_out_every: int = 4  # of the sampled days, every n-th (the n-th, 2n-th, ...) is held out
+    zone_network: str | None = None  # run the zone network fitted for this scenario (one of the same run)
     physics: str = "sbsim"
     plan_seed: int = 0
     plan_scale: float = 1.0
@@ -87,7 +95,36 @@ class Scenario:
     def weather(self) -> Weather:
         if self.weather_csv is not None:
             return ReplayWeather.from_csv(self.weather_csv)
+        if self.weather_model == "daily":
+            return DailyWeather(*self.sinusoid_k, seed=self.weather_seed, time_zone=TIME_ZONE)
         return SinusoidWeather(*self.sinusoid_k, clock="local", time_zone=TIME_ZONE)
+
+    # --- days: a continuous run, its days, and the days episodes are drawn from -------------------------
+
+    def run_dates(self) -> list[str]:
+        """The local dates (ISO) of the continuous run, or [] when the scenario has its own spin-up."""
+        if self.run_start is None:
+            return []
+        first = date.fromisoformat(self.run_start)
+        return [(first + timedelta(days=i)).isoformat() for i in range(self.run_days)]
+
+    def sampled_dates(self) -> list[str]:
+        """The dates episodes are drawn from (training) or held out on, in order; [] without day sampling."""
+        return self.run_dates()[: self.sample_days]
+
+    def training_dates(self) -> list[str]:
+        return [d for i, d in enumerate(self.sampled_dates()) if (i + 1) % self.held_out_every]
+
+    def held_out_dates(self) -> list[str]:
+        return [d for i, d in enumerate(self.sampled_dates()) if not (i + 1) % self.held_out_every]
+
+    def episode_date(self, seed: int) -> str:
+        """The training date an episode with `seed` starts on (day sampling), drawn from the seed."""
+        dates = self.training_dates()
+        return dates[int(np.random.default_rng([int(seed), 0x5B1D]).integers(len(dates)))]
+
+    def date_start_utc(self, iso_date: str) -> float:
+        return parse_time(f"{iso_date}T00:00", TIME_ZONE)
 
     def plan_key(self) -> str:
         """Names the plan and physics a zone network is fitted for."""
@@ -99,6 +136,14 @@ class Scenario:
         if not self.calibrated:
             return f"uniform{self.uniform_reset_k:g}"
         weather = self.weather_csv or f"sin{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}"
+        if self.weather_model == "daily" and self.weather_csv is None:
+            weather = f"daily{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}-seed{self.weather_seed}"
+        if self.run_start is not None:
+            text = (
+                f"{self.plan_key()}|{weather}|run {self.run_start}+{self.run_days}|{self.spinup_policy}|"
+                f"{self.spinup_days}|{self.spinup_start_k}"
+            )
+            return f"run-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
         if self.reset == "conditioned":
             text = f"{self.plan_key()}|{weather}|{self.start_local}|{self.spinup_hold_k}|{self.conditioned_days}"
             return f"spinup-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
@@ -110,7 +155,7 @@ class Scenario:
 
     def network_name(self) -> str:
         """File stem of the scenario's zone network: plan and physics, scenario, and (operational) reset kind."""
-        stem = f"{self.plan_key()}-{self.name}"
+        stem = f"{self.plan_key()}-{self.zone_network or self.name}"
         return stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
 
 
@@ -134,6 +179,37 @@ SCENARIOS: dict[str, Scenario] = {
         sinusoid_k=(281.15, 289.15),
     ),
 }
+
+
+def _family(climate: str, low_high: tuple[float, float], first: str, seed: int, words: str) -> dict[str, Scenario]:
+    """A climate's day-sampling scenario (28 days from `first`, every 4th held out) and the held-out week
+    after it, both on one continuous 35-day run under daily weather."""
+    run = dict(sinusoid_k=low_high, weather_model="daily", weather_seed=seed, run_start=first, run_days=35)
+    week = (date.fromisoformat(first) + timedelta(days=28)).isoformat()
+    return {
+        f"sb1-{climate}-days": Scenario(
+            name=f"sb1-{climate}-days",
+            description=f"SB1, one {words} day per episode, drawn from 21 training days of 28 from {first} "
+            "(every 4th held out for evaluation), day-to-day weather",
+            start_local=f"{first}T00:00",
+            sample_days=28,
+            **run,
+        ),
+        f"sb1-{climate}-week": Scenario(
+            name=f"sb1-{climate}-week",
+            description=f"SB1, the {words} week after sb1-{climate}-days' days ({week}, Monday to Sunday), "
+            "day-to-day weather",
+            start_local=f"{week}T00:00",
+            days=7,
+            zone_network=f"sb1-{climate}-days",
+            **run,
+        ),
+    }
+
+
+SCENARIOS.update(_family("winter", (273.15, 283.15), "2023-01-02", 1, "winter"))
+SCENARIOS.update(_family("summer", (288.15, 293.15), "2023-07-03", 2, "summer"))
+SCENARIOS.update(_family("shoulder", (281.15, 289.15), "2023-04-03", 3, "spring"))
 RESET_KINDS = ("operational", "conditioned")
 
 
@@ -159,7 +235,30 @@ def get_scenario(name: str | Scenario, **changes) -> Scenario:
     sc = base.replace(**changes) if changes else base
     if sc.reset not in RESET_KINDS:
         raise ScenarioError(f"unknown reset field {sc.reset!r}: allowed are {', '.join(RESET_KINDS)}")
+    if sc.weather_model not in ("sinusoid", "daily"):
+        raise ScenarioError(f"unknown weather model {sc.weather_model!r}: allowed are sinusoid and daily")
+    if sc.run_start is not None:
+        _check_run(sc)
     return sc
+
+
+def _check_run(sc: Scenario) -> None:
+    """A run-based scenario's days lie in its run, and the run's days are all 24 h long (no DST change)."""
+    dates = sc.run_dates()
+    if sc.reset != "operational" or not sc.calibrated:
+        raise ScenarioError(f"{sc.name}: days from a continuous run need the calibrated operational reset")
+    start = sc.start_local[:10]
+    if start not in dates or dates.index(start) + sc.days > len(dates):
+        raise ScenarioError(f"{sc.name}: its {sc.days} day(s) from {start} are not all within the run {dates[0]}..")
+    if sc.sample_days and (sc.days != 1 or start != dates[0] or sc.sample_days > len(dates)):
+        raise ScenarioError(f"{sc.name}: day sampling needs one-day episodes from the run's first of its days")
+    starts = np.array([sc.date_start_utc(d) for d in dates + [_next_day(dates[-1])]])
+    if not np.all(np.diff(starts) == 86400.0):
+        raise ScenarioError(f"{sc.name}: the run {dates[0]}..{dates[-1]} crosses a daylight-saving change")
+
+
+def _next_day(iso: str) -> str:
+    return (date.fromisoformat(iso) + timedelta(days=1)).isoformat()
 
 
 def cache_dir() -> Path:
@@ -218,6 +317,8 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
     """
     if not scenario.calibrated:
         return scenario.uniform_reset_k
+    if scenario.run_start is not None:
+        return day_reset_fields(scenario, building, progress)[scenario.run_dates().index(scenario.start_local[:10])]
     key = scenario.reset_key()
     if building.fidelity == "zone":
         for base in (cache_dir() / "reset", DATA_DIR / "reset"):
@@ -230,10 +331,54 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
     return grid_reset_field(scenario, progress=progress)
 
 
+def day_reset_fields(scenario: Scenario, building: Building, progress: bool = False) -> np.ndarray:
+    """The reset field of every day of the scenario's continuous run, in `run_dates()` order: (days, nodes)
+    node temperatures at zone fidelity (shipped or cached), (days, H, W) grids at grid fidelity."""
+    key = scenario.reset_key()
+    if building.fidelity == "zone":
+        for base in (cache_dir() / "reset", DATA_DIR / "reset"):
+            path = base / f"{key}.npz"
+            if path.exists():
+                with np.load(path) as d:
+                    return d["nodes"]
+        return building.thermal.field_to_nodes(grid_run_fields(scenario, progress))
+    return grid_run_fields(scenario, progress)
+
+
+def grid_run_fields(scenario: Scenario, progress: bool = False) -> np.ndarray:
+    """The (days, H, W) float32 fields at the start of each day of the scenario's continuous run: one
+    operational run of the grid (spin-up, then every day of the run), computed once and cached."""
+    from sbdata.policies import make_policy
+    from sbdata.sim.spinup import operational_spinup
+
+    path = cache_dir() / "reset" / f"{scenario.reset_key()}-grid.npy"
+    if path.exists():
+        return np.load(path)
+    first = scenario.date_start_utc(scenario.run_start)
+    policy = make_policy(scenario.spinup_policy, utc_offset_h=utc_offset_hours(first))
+    fields, days = operational_spinup(
+        build(scenario, fidelity="grid"),
+        first,
+        scenario.spinup_days,
+        policy,
+        scenario.spinup_start_k,
+        progress=progress,
+        snapshots=scenario.run_days,
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path.with_name(f"{scenario.reset_key()}-spinup.json"), {"scenario": scenario.name, "days": days})
+    tmp = path.with_suffix(".tmp.npy")
+    np.save(tmp, fields)
+    os.replace(tmp, path)
+    return fields
+
+
 def grid_reset_field(scenario: Scenario, progress: bool = False) -> np.ndarray:
     """The calibrated (H, W) spin-up field of the scenario, from the cache or computed and cached."""
     from sbdata.sim.spinup import conditioned_spinup, operational_spinup
 
+    if scenario.run_start is not None:
+        return grid_run_fields(scenario, progress)[scenario.run_dates().index(scenario.start_local[:10])]
     path = cache_dir() / "reset" / f"{scenario.reset_key()}-grid.npy"
     if path.exists():
         return np.load(path)

@@ -81,7 +81,7 @@ def test_iteration_schedule_seed_and_discount(tiny_datasets, tmp_path):
     from sbdata.train.common import evaluate_actor
 
     reloaded = evaluate_actor(make_config(**TINY_ENV), model.predict, 17321)
-    assert reloaded.episode_return == summary["last"]["episode_return"], "the reloaded policy acts as the trained one"
+    assert reloaded["episode_return"] == summary["last"]["episode_return"], "the reloaded policy acts as the trained one"
     assert summary["converged"]["last_k"] == 2
     e = summary["last"]
     assert e["total_cost_usd"] == pytest.approx(e["electricity_cost_usd"] + e["gas_cost_usd"])
@@ -174,8 +174,8 @@ def test_offline_algorithms_train_evaluate_and_reload(tiny_datasets, tmp_path, a
     from sbdata.train.common import evaluate_actor
 
     day = evaluate_actor(make_config(**TINY_ENV), model.predict, 17321)
-    assert day.total_cost_usd == summary["last"]["total_cost_usd"]
-    assert day.episode_return == summary["last"]["episode_return"]
+    assert day["total_cost_usd"] == summary["last"]["total_cost_usd"]
+    assert day["episode_return"] == summary["last"]["episode_return"]
     again = train_offline(cfg, tmp_path / f"{algorithm}-again")
     assert again["last"] == summary["last"]
 

@@ -15,8 +15,8 @@ def render_catalogue() -> str:
     """The Markdown table of every dataset: recipe, size, statistics and checksum."""
     lines = [
         "| id | policy | episodes (transitions) | seeds | size | daily cost $ (mean ± sd) | CO2 kg | comfort viol. % "
-        "| return | score refs (random, floor) | main_data.hdf5 sha256 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| return | score refs (random, floor) | distinct days / costs, varying features | main_data.hdf5 sha256 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in catalogue():
         if r.superseded_by is not None:
@@ -25,7 +25,7 @@ def render_catalogue() -> str:
         seeds = f"{r.seed}–{r.seed + r.episodes - 1}"
         if not lock_path(r).exists():
             lines.append(
-                f"| `{r.id}` | {policy} | {r.episodes} ({r.transitions:,}) | {seeds} | not generated yet ||||||"
+                f"| `{r.id}` | {policy} | {r.episodes} ({r.transitions:,}) | {seeds} | not generated yet |||||||"
             )
             continue
         lock = read_lock(r)
@@ -39,7 +39,7 @@ def render_catalogue() -> str:
             f"{s['daily_cost_usd']['mean']:.2f} ± {s['daily_cost_usd']['std']:.2f} | "
             f"{s['co2_kg']['mean']:.2f} ± {s['co2_kg']['std']:.2f} | "
             f"{s['comfort_violation_pct']['mean']:.2f} | {s['return']['mean']:.2f} ± {s['return']['std']:.2f} | "
-            f"{refs} | `{sha[:16]}…` |"
+            f"{refs} | {_diversity(s.get('diversity'))} | `{sha[:16]}…` |"
         )
     old = [r for r in catalogue() if r.superseded_by is not None]
     if old:
@@ -51,6 +51,12 @@ def render_catalogue() -> str:
             + ".",
         ]
     return "\n".join(lines)
+
+
+def _diversity(d: dict | None) -> str:
+    if d is None:
+        return "not recorded"
+    return f"{d['distinct_days']} / {d['distinct_daily_costs']}, {d['varying_features']} of {d['features']}"
 
 
 def update_file(path: str | Path) -> bool:

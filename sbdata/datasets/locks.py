@@ -80,6 +80,26 @@ def statistics(episodes: Episodes) -> dict:
         "co2_kg": _summary(i["co2_kg"].sum(axis=1)),
         "comfort_violation_pct": _summary(violation),
         "return": _summary(episodes.rewards.sum(axis=1)),
+        "diversity": diversity(episodes),
+    }
+
+
+def diversity(episodes: Episodes) -> dict:
+    """How much the episodes differ: distinct start dates, distinct daily costs, and how many of the
+    observation features take more than one value across episodes at the same step."""
+    from sbdata.sim.clock import local_fields
+
+    starts = episodes.infos["time_utc"][:, 1] - 300.0  # row 1 is the end of the first step
+    dates = local_fields(starts, "US/Pacific")["ordinal"]
+    i = episodes.infos
+    cost = (i["electricity_cost_usd"] + i["gas_cost_usd"]).sum(axis=1)
+    obs = episodes.observations
+    varying = np.any(obs.max(axis=0) != obs.min(axis=0), axis=0)
+    return {
+        "distinct_days": int(len(np.unique(dates))),
+        "distinct_daily_costs": int(len(np.unique(np.round(cost, 6)))),
+        "varying_features": int(varying.sum()),
+        "features": int(obs.shape[2]),
     }
 
 

@@ -67,9 +67,11 @@ def reference_scores(recipe: Recipe) -> tuple[float, float]:
     random actions (mean over `sbdata.references.RANDOM_SEEDS`) and under the floor policy, in the
     recipe's env. D4RL's convention (random = 0, expert = 1), with the floor as the expert."""
     from sbdata.env import make_config
-    from sbdata.references import reference_days
+    from sbdata.references import evaluation_dates, mean_references, reference_days
 
-    reference = reference_days(make_config(**recipe.env_kwargs()))
+    config = make_config(**recipe.env_kwargs())
+    dates = evaluation_dates(config)  # a day-sampling scenario: the mean over its held-out dates
+    reference = reference_days(config) if dates is None else mean_references(config, dates)
     low, high = reference["random"]["episode_return"], reference["floor"]["episode_return"]
     if high <= low:
         import warnings

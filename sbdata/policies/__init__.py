@@ -76,6 +76,11 @@ def floor_policy(config, bounds: Bounds) -> Policy:
     if floors is None:
         where = "no scenario given" if config is None else f"none searched for {config.resolve().name} as configured"
         raise ValueError(f"policy 'floor' needs a searched floor ({where}): run `sbdata floor-search SCENARIO`")
+    if "dates" in floors:  # a day-sampling scenario: one floor per evaluation date
+        from sbdata.floor_search import dated_hourly_policy
+
+        table = {d: (f["constrained"]["water_k"], f["constrained"]["air_k"]) for d, f in floors["dates"].items()}
+        return dated_hourly_policy(table, bounds)
     found = floors["constrained"]
     return hourly_policy(found["water_k"], found["air_k"], bounds)
 

@@ -34,14 +34,15 @@ def _fields(t: float, tz: str) -> tuple[int, int, int, int, int, float]:
 
 
 def local_fields(t_utc: np.ndarray, tz: str) -> dict[str, np.ndarray]:
-    """Hour, weekday, month, work-day flag and seconds since midnight for each epoch second."""
+    """Hour, weekday, month, work-day flag, seconds since midnight and the local date's ordinal
+    (`date.toordinal`) for each epoch second."""
     t_utc = np.atleast_1d(np.asarray(t_utc, np.float64))
     rows = [_fields(float(t), tz) for t in t_utc]
     hour, weekday, year, month, day, seconds = (np.array(c) for c in zip(*rows, strict=True))
-    work = np.array(
-        [wd < 5 and not is_us_holiday(date(y, m, d)) for wd, y, m, d in zip(weekday, year, month, day, strict=True)]
-    )
-    return {"hour": hour, "weekday": weekday, "month": month, "work_day": work, "seconds": seconds}
+    dates = [date(y, m, d) for y, m, d in zip(year, month, day, strict=True)]
+    work = np.array([wd < 5 and not is_us_holiday(d) for wd, d in zip(weekday, dates, strict=True)])
+    ordinal = np.array([d.toordinal() for d in dates], np.int64)
+    return {"hour": hour, "weekday": weekday, "month": month, "work_day": work, "seconds": seconds, "ordinal": ordinal}
 
 
 def local_fields_of(t_utc: np.ndarray, tz: str) -> dict[str, np.ndarray]:

@@ -32,8 +32,11 @@ def operational_spinup(
     start_k: float = 294.0,
     seed: int = 0,
     progress: bool = False,
+    snapshots: int = 1,
 ) -> tuple[np.ndarray, list[dict]]:
-    """The (H, W) float32 grid field (K) at `start_utc` after `days` days of operation under `policy`.
+    """The (H, W) float32 grid field (K) at `start_utc` after `days` days of operation under `policy`;
+    with `snapshots` > 1, the fields (snapshots, H, W) at `start_utc` and at each of the next days'
+    same time, from one continuous run.
 
     The run starts uniform at `start_k`, `days` x 288 steps before `start_utc`, and steps the building
     with its own devices under `policy` (`sbdata.policies` signature: (obs, t_utc) -> actions in
@@ -45,8 +48,10 @@ def operational_spinup(
         raise ValueError(f"spin-up days must be > 0, got {days}")
     if building.fidelity != "grid":
         raise ValueError("a spin-up runs on the grid fidelity")
-    n_steps = int(round(days * 86400.0 / building.dt))
-    state = reset(building, start_utc - n_steps * building.dt, 1, start_k, seeds=[seed], n_steps=n_steps)
+    spin = int(round(days * 86400.0 / building.dt))
+    n_steps = spin + (snapshots - 1) * 288
+    state = reset(building, start_utc - spin * building.dt, 1, start_k, seeds=[seed], n_steps=n_steps)
+    fields = []
     air = building.floorplan.zone_id >= 0
     no_obs = np.zeros((1, 1))
     rows, cost, heating = [], 0.0, 0
@@ -57,6 +62,8 @@ def operational_spinup(
         out = step(building, state, water, air_k)
         cost += float(out["electricity_cost_usd"][0] + out["gas_cost_usd"][0])
         heating += int(out["boiler_heating_request_count"][0])
+        if k + 1 >= spin and (k + 1 - spin) % 288 == 0:
+            fields.append(state.temp[0].copy())
         if (k + 1) % 288 == 0 or k + 1 == n_steps:
             cells = state.temp[0][air]
             rows.append(
@@ -70,7 +77,7 @@ def operational_spinup(
                 }
             )
             cost, heating = 0.0, 0
-    return state.temp[0].copy(), rows
+    return (fields[0] if snapshots == 1 else np.stack(fields)), rows
 
 
 def conditioned_spinup(

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from datetime import date
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -127,4 +129,71 @@ class SinusoidWeather:
         return self.low_k + (self.high_k - self.low_k) * (np.sin(theta) + 1.0) / 2.0
 
 
-Weather = ReplayWeather | SinusoidWeather
+@dataclass(frozen=True)
+class DailyWeather:
+    """A day-to-day weather model of a climate, so days differ: each local day d has its own low (at
+    midnight) and high (at noon), and the temperature follows half cosines between consecutive extremes
+    (midnight low_d -> noon high_d -> next midnight low_{d+1}), continuous across days.
+
+    The climate is `low_k`/`high_k` (the mean low and high, K). A day's mean departs from the climate's by
+    an AR(1) anomaly (standard deviation `anomaly_sd_k`, day-to-day correlation `persistence`) and its
+    swing by an independent draw (standard deviation `swing_sd_k`, at least 1 K). Every draw comes from
+    `numpy.random.default_rng(seed)`, one per day counted from `EPOCH`, so a date's weather does not
+    depend on which days are simulated.
+    """
+
+    low_k: float
+    high_k: float
+    anomaly_sd_k: float = 2.5
+    persistence: float = 0.7
+    swing_sd_k: float = 1.5
+    seed: int = 0
+    time_zone: str = "US/Pacific"
+
+    EPOCH = date(2020, 1, 1).toordinal()  # day 0 of the draws
+    DAYS = 4018  # 2020-01-01 to 2030-12-31
+
+    def __post_init__(self) -> None:
+        values = (self.low_k, self.high_k, self.anomaly_sd_k, self.persistence, self.swing_sd_k)
+        if not all(math.isfinite(v) for v in values) or self.low_k > self.high_k:
+            raise WeatherError(f"daily weather needs finite settings and low_k <= high_k, got {values}")
+        if not 0.0 <= self.persistence < 1.0 or self.anomaly_sd_k < 0 or self.swing_sd_k < 0:
+            raise WeatherError("daily weather needs 0 <= persistence < 1 and standard deviations >= 0")
+
+    def extremes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of every day from `EPOCH`, K."""
+        return _daily_extremes(self)
+
+    def temperature(self, t_utc: np.ndarray) -> np.ndarray:
+        t = np.asarray(t_utc, np.float64)
+        f = local_fields(t.ravel(), self.time_zone)
+        day = f["ordinal"] - self.EPOCH
+        if day.min() < 0 or day.max() + 1 >= self.DAYS:
+            raise WeatherError(
+                f"daily weather covers 2020-01-01 to 2030-12-30; time {iso_utc(float(t.ravel()[0]))} is outside"
+            )
+        low, high = self.extremes()
+        half = f["seconds"] / 43200.0  # 0 at midnight, 1 at noon, 2 at the next midnight
+        rising = half < 1.0
+        start = np.where(rising, low[day], high[day])
+        end = np.where(rising, high[day], low[day + 1])
+        phase = np.where(rising, half, half - 1.0)
+        value = start + (end - start) * (1.0 - np.cos(np.pi * phase)) / 2.0
+        return value.reshape(t.shape)
+
+
+@lru_cache(maxsize=32)
+def _daily_extremes(w: DailyWeather) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(w.seed)
+    shocks = rng.standard_normal((w.DAYS, 2))
+    anomaly = np.empty(w.DAYS)
+    anomaly[0] = w.anomaly_sd_k * shocks[0, 0]
+    innovation = w.anomaly_sd_k * math.sqrt(1.0 - w.persistence**2)
+    for d in range(1, w.DAYS):
+        anomaly[d] = w.persistence * anomaly[d - 1] + innovation * shocks[d, 0]
+    mean = 0.5 * (w.low_k + w.high_k) + anomaly
+    swing = np.maximum(w.high_k - w.low_k + w.swing_sd_k * shocks[:, 1], 1.0)
+    return mean - swing / 2.0, mean + swing / 2.0
+
+
+Weather = ReplayWeather | SinusoidWeather | DailyWeather

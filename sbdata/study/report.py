@@ -148,9 +148,13 @@ def merge(records: list[dict]) -> list[dict]:
             "datasets": {k: v for r in rs for k, v in r.get("datasets", {}).items()},
             "sbdata_version": rs[0]["sbdata_version"],
         }
+        if all("training_days_total_cost_usd" in c for c in conv):
+            entry["training_total_cost_usd"] = interval([c["training_days_total_cost_usd"] for c in conv])
         if entry["kind"] == "evaluation":
             entry["policy"] = rs[0]["policy"]
             entry["held_out_total_cost_usd"] = rs[0]["summary"]["held_out"]["total_cost_usd"]
+            if "training_days" in rs[0]["summary"]:
+                entry["training_total_cost_usd"] = rs[0]["summary"]["training_days"]["total_cost_usd"]
             entry["converged_seeds"] = None  # an evaluated agent is not trained here
         entries.append(entry)
         where = (run["scenario"], entry["measured_on"])
@@ -193,20 +197,24 @@ def _cell(interval: dict | None, fmt: str) -> str:
 def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, list[dict]] | None = None) -> str:
     lines = [
         "| scenario | measured on | method | mix | budget | γ_eff | seeds | converged | cost $ (mean ± 95% CI) "
-        "| held-out $ | electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| held-out $ | training days $ | electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in entries:
         if "deterministic_cost_usd" in e:
             cost = e["deterministic_cost_usd"]
             lines.append(
-                f"| {e['scenario']} | {e['measured_on']} | {e['method']} | | | | | | {cost:.2f} | | | | | | | |"
+                f"| {e['scenario']} | {e['measured_on']} | {e['method']} | | | | | | {cost:.2f} | | | | | | | | |"
             )
             continue
         ci = e["total_cost_usd"]["ci95"]
         cost = f"{e['total_cost_usd']['mean']:.2f}" + (f" ± {ci:.2f}" if ci is not None else "")
         held = e.get("held_out_total_cost_usd")
         held_text = "" if held is None else f"{held['mean']:.2f}" + (f" ± {held['ci95']:.2f}" if held["ci95"] else "")
+        train = e.get("training_total_cost_usd")
+        train_text = (
+            "" if train is None else f"{train['mean']:.2f}" + (f" ± {train['ci95']:.2f}" if train["ci95"] else "")
+        )
         if e["kind"] == "evaluation":
             conv = ""
         else:
@@ -214,7 +222,7 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, l
         gamma = "" if e["effective_gamma"] is None else f"{e['effective_gamma']:.3f}"
         lines.append(
             f"| {e['scenario']} | {e['measured_on']} | {e['method']} | {e['mix'] or ''} | {budget_label(e)} | "
-            f"{gamma} | {len(e['seeds'])} | {conv} | {cost} | {held_text} | "
+            f"{gamma} | {len(e['seeds'])} | {conv} | {cost} | {held_text} | {train_text} | "
             f"{e['electricity_cost_usd']['mean']:.2f} | {e['gas_cost_usd']['mean']:.3f} | {e['co2_kg']['mean']:.2f} | "
             f"{e['comfort_violation_pct']['mean']:.1f} | {e['gap_to_floor_pct']['mean']:+.2f}% | "
             f"{_cell(e['normalised_score'], '{:.0f}')} |"
@@ -222,7 +230,8 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, l
     lines += [
         "",
         "converged: seeds whose last evaluations met the convergence criterion (`sbdata.train.common.convergence`; "
-        "unknown for records of sbdata 0.1, which did not test it). "
+        "unknown for records of sbdata 0.1, which did not test it). For day-sampling scenarios (sb1-*-days) the "
+        "cost is the mean over the held-out dates and 'training days $' the mean over training dates. "
         "score: 100 x (random - cost) / (random - floor), D4RL's convention on daily cost (0 = random actions, "
         "100 = the floor); empty for records without a random reference.",
     ]

@@ -10,7 +10,7 @@ import numpy as np
 
 from sbdata import references
 from sbdata.env import ENV_DISCOUNT, EnvConfig, make_config
-from sbdata.evaluate import DayTotals, run_episodes
+from sbdata.evaluate import run_episodes
 from sbdata.jsonfiles import read_json, read_jsonl, write_json, write_text_atomic
 
 
@@ -51,27 +51,47 @@ def eval_config(scenario: str, env: dict) -> EnvConfig:
     return make_config(scenario=scenario, **env)
 
 
-def evaluate_actor(config: EnvConfig, act, seed: int) -> DayTotals:
-    """One deterministic evaluation day: `act(obs (B, F)) -> actions (B, 2)`."""
-    return run_episodes(config, lambda obs, t: np.asarray(act(obs), np.float64), [seed])[0]
+def evaluate_actor(config: EnvConfig, act, seed: int) -> dict:
+    """The deterministic policy `act(obs (B, F)) -> actions (B, 2)` on the evaluation day (a day's totals),
+    or, for a day-sampling scenario, on every held-out date (their mean; the training-day mean, over
+    `references.training_dates`, under "training_days")."""
+    policy = lambda obs, t: np.asarray(act(obs), np.float64)  # noqa: E731
+    dates = references.evaluation_dates(config)
+    if dates is None:
+        return run_episodes(config, policy, [seed])[0].to_dict()
+    held = references.mean_day(run_episodes(config, policy, [seed] * len(dates), dates))
+    train = references.training_dates(config)
+    return {**held, "training_days": references.mean_day(run_episodes(config, policy, [seed] * len(train), train))}
 
 
 def reference_days(run: RunDir, config: EnvConfig, seed: int) -> dict:
     """The scenario's reference days (floor, schedule, random; `sbdata.references`) on the evaluation
-    seed, measured once per run directory (`reference.json`)."""
+    seed, measured once per run directory (`reference.json`): for a day-sampling scenario, the means over
+    its held-out dates (and over its training-day evaluation dates, under "training")."""
     path = run.path / "reference.json"
     if path.exists():
         reference = read_json(path, "reference days")
         if {"floor", "schedule", "random"} <= set(reference):
             return reference
-    reference = references.reference_days(config, seed)
+    dates = references.evaluation_dates(config)
+    if dates is None:
+        reference = references.reference_days(config, seed)
+    else:
+        reference = {
+            **references.mean_references(config, dates, seed),
+            "training": references.mean_references(config, references.training_dates(config), seed),
+        }
     write_json(path, reference)
     return reference
 
 
-def eval_record(day: DayTotals, reference: dict) -> dict:
-    """An evaluation's metrics with the gap to the floor and the normalised score (0 random, 100 floor)."""
-    return references.scored(day.to_dict(), reference)
+def eval_record(day: dict, reference: dict) -> dict:
+    """An evaluation's metrics with the gap to the floor and the normalised score (0 random, 100 floor);
+    a training-day evaluation is scored against the training days' references."""
+    out = references.scored({k: v for k, v in day.items() if k != "training_days"}, reference)
+    if "training_days" in day:
+        out["training_days"] = references.scored(day["training_days"], reference["training"])
+    return out
 
 
 class RunDir:
@@ -176,6 +196,8 @@ def converged(evals: list[dict], k: int) -> dict:
     for key in keys:
         values = [e[key] for e in last]
         out[key] = None if any(v is None for v in values) else float(np.mean(values))
+    if all("training_days" in e for e in last):  # day sampling: the costs above are the held-out dates'
+        out["training_days_total_cost_usd"] = float(np.mean([e["training_days"]["total_cost_usd"] for e in last]))
     return out
 
 

@@ -160,7 +160,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
                 }
                 run.log(record)
                 evals.append(record["eval"])
-                bar.set_postfix_str(f"eval ${day.total_cost_usd:.2f}")
+                bar.set_postfix_str(f"eval ${day['total_cost_usd']:.2f}")
                 losses = []
                 t0 = time.perf_counter()
                 if cfg.stop_when_converged and convergence(evals)["converged"]:
@@ -175,7 +175,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     algo.save(str(run.path / "final.d3"))
     summary = {
         "algorithm": cfg.algorithm,
-        "scenario": cfg.scenario,
+        "scenario": scenario.name,
         "dataset": counts,
         "effective_gamma": cfg.effective_gamma,
         "updates": done,

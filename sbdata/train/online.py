@@ -344,7 +344,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
                 day = evaluate_actor(env_cfg, sac.predict, scenario.evaluation_seed)
                 record["eval"] = eval_record(day, reference)
                 evals.append(record["eval"])
-                bar.set_postfix_str(f"eval ${day.total_cost_usd:.2f}")
+                bar.set_postfix_str(f"eval ${day['total_cost_usd']:.2f}")
             record["eval_s"] = time.perf_counter() - t2
             run.log(record)
             done = it
@@ -365,7 +365,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     evals = [m["eval"] for m in run.metrics() if "eval" in m]
     summary = {
         "algorithm": "sac",
-        "scenario": cfg.scenario,
+        "scenario": scenario.name,
         "buffer": cfg.buffer,
         "initial_buffer": counts,
         "effective_gamma": cfg.effective_gamma,

@@ -1,0 +1,153 @@
+"""More than one day: the day-to-day weather model, runs of many days, day sampling with held-out days."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sbdata.scenarios import ScenarioError, get_scenario
+from sbdata.sim.clock import parse_time
+from sbdata.sim.weather import DailyWeather
+
+
+def test_daily_weather_is_continuous_reproducible_and_around_its_climate():
+    w = DailyWeather(273.15, 283.15, seed=3)
+    t = parse_time("2023-01-02T00:00", "US/Pacific") + np.arange(0, 60 * 86400, 300.0)
+    temp = w.temperature(t)
+    assert np.abs(np.diff(temp)).max() < 0.5, "no jumps at midnight or noon"
+    assert np.array_equal(temp, DailyWeather(273.15, 283.15, seed=3).temperature(t))
+    assert not np.array_equal(temp, DailyWeather(273.15, 283.15, seed=4).temperature(t))
+    days = temp.reshape(60, 288)
+    np.testing.assert_allclose(days[:, 0], w.temperature(t[::288]))  # midnight = the day's low
+    assert days.mean() == pytest.approx(278.15, abs=2.5) and days.mean(axis=1).std() > 0.5
+    low, high = w.extremes()
+    assert np.all(high - low >= 1.0)
+    # a date's weather does not depend on which other days are simulated
+    later = t[288 * 30 :]
+    np.testing.assert_array_equal(w.temperature(later), temp[288 * 30 :])
+
+
+def test_the_day_families_split_their_days():
+    sc = get_scenario("sb1-winter-days")
+    dates = sc.sampled_dates()
+    assert len(dates) == 28 and len(sc.training_dates()) == 21 and len(sc.held_out_dates()) == 7
+    assert set(sc.training_dates()).isdisjoint(sc.held_out_dates())
+    drawn = {sc.episode_date(s) for s in range(1000, 1175)}
+    assert drawn <= set(sc.training_dates()) and len(drawn) >= 20
+    assert sc.episode_date(7) == sc.episode_date(7)
+    week = get_scenario("sb1-winter-week")
+    assert week.days == 7 and week.start_local[:10] not in dates and week.reset_key() == sc.reset_key()
+    assert week.network_name() == sc.network_name()
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"run_start": "2023-03-01", "start_local": "2023-03-01T00:00", "run_days": 20, "sample_days": 20}, "daylight"),
+        ({"run_days": 5, "sample_days": 28}, "day sampling needs"),
+        ({"start_local": "2023-06-01T00:00"}, "not all within the run"),
+        ({"reset": "conditioned"}, "operational reset"),
+    ],
+)
+def test_bad_runs_are_named(changes, message):
+    with pytest.raises(ScenarioError, match=message):
+        get_scenario("sb1-winter-days", **changes)
+
+
+@pytest.fixture(scope="module")
+def tiny_days(tmp_path_factory):
+    """A tiny calibrated building with a 3-day run (1 day of spin-up), 2 sampled days, at grid fidelity."""
+    import os
+
+    cache = tmp_path_factory.mktemp("days-cache")
+    old = os.environ.get("SBDATA_CACHE")
+    os.environ["SBDATA_CACHE"] = str(cache)
+    sc = get_scenario("sb1-winter-days", plan_scale=0.15, run_days=3, sample_days=2, held_out_every=2, spinup_days=1)
+    yield sc
+    if old is None:
+        os.environ.pop("SBDATA_CACHE", None)
+    else:
+        os.environ["SBDATA_CACHE"] = old
+
+
+def test_day_sampling_resets_each_episode_on_its_own_day(tiny_days):
+    from sbdata.env import ActionError, SB1Env, SB1VectorEnv  # noqa: F401
+    from sbdata.scenarios import grid_run_fields
+
+    sc = tiny_days
+    fields = grid_run_fields(sc)
+    assert fields.shape[0] == 3 and not np.array_equal(fields[0], fields[1])
+    vec = SB1VectorEnv(num_envs=2, scenario=sc, fidelity="grid")
+    vec.reset(seed=0, options={"dates": sc.sampled_dates()})
+    assert vec.core.episode_date == sc.sampled_dates()
+    t = vec.core.state.t
+    assert t[1] - t[0] == 86400.0
+    np.testing.assert_array_equal(vec.core.state.temp[1], fields[1])
+    vec.reset(seed=[5, 6])  # drawn from the seeds: training dates only
+    assert set(vec.core.episode_date) <= set(sc.training_dates())
+    with pytest.raises(ScenarioError, match="is not one of"):
+        vec.reset(seed=0, options={"dates": ["2023-01-02", "2024-01-01"]})
+    env = SB1Env(scenario=sc, fidelity="grid")
+    _, info = env.reset(seed=1, options={"date": sc.held_out_dates()[0]})
+    assert info["local_time"].startswith(sc.held_out_dates()[0])
+    with pytest.raises(ScenarioError, match="no day sampling"):
+        SB1Env(scenario="sb1-summer", plan_scale=0.15, calibrated=False, fidelity="grid").reset(
+            seed=0, options={"date": "2023-07-06"}
+        )
+
+
+def test_evaluation_on_held_out_dates_and_per_date_references(tiny_days):
+    from sbdata.env import make_config
+    from sbdata.references import evaluation_dates, mean_references, reference_days, training_dates
+
+    config = make_config(scenario=tiny_days, fidelity="grid")
+    assert evaluation_dates(config) == tiny_days.held_out_dates() == ["2023-01-03"]
+    assert training_dates(config) == ["2023-01-02"]
+    one = reference_days(config, date="2023-01-03")
+    assert one["floor"]["date"] == "2023-01-03" and one["floor_policy"] == "min-action"
+    mean = mean_references(config, ["2023-01-02", "2023-01-03"])
+    both = [reference_days(config, date=d)["schedule"]["total_cost_usd"] for d in ("2023-01-02", "2023-01-03")]
+    assert mean["schedule"]["total_cost_usd"] == pytest.approx(np.mean(both))
+
+
+def test_trainers_and_evaluate_report_held_out_and_training_dates(tiny_days, tmp_path, capsys):
+    import json
+
+    from sbdata.agents import load_agent
+    from sbdata.env import make_config
+    from sbdata.evaluation import evaluate_agent, format_record
+    from sbdata.train.online import SACTrainConfig, train_sac
+
+    cfg = SACTrainConfig(
+        scenario=tiny_days, env={"fidelity": "grid"}, buffer="empty", iterations=1, updates_per_iteration=2,
+        batch_size=32, hidden_units=(8,), eval_every=1, checkpoint_every=1, converged_last_k=1,
+    )  # fmt: skip
+    summary = train_sac(cfg, tmp_path / "sac")
+    reference = json.loads((tmp_path / "sac" / "reference.json").read_text())
+    assert reference["dates"] == tiny_days.held_out_dates() and reference["training"]["dates"] == ["2023-01-02"]
+    train = summary["last"]["training_days"]
+    assert train["gap_to_floor_usd"] == pytest.approx(
+        train["total_cost_usd"] - reference["training"]["floor"]["total_cost_usd"]
+    )
+    assert summary["converged"]["training_days_total_cost_usd"] == pytest.approx(train["total_cost_usd"])
+    assert summary["last"]["gap_to_floor_usd"] == pytest.approx(
+        summary["last"]["total_cost_usd"] - reference["floor"]["total_cost_usd"]
+    )
+    config = make_config(scenario=tiny_days, fidelity="grid")
+    record = evaluate_agent(load_agent("schedule", config, 53), config)
+    assert record["summary"]["held_out"]["dates"] == tiny_days.held_out_dates()
+    assert record["summary"]["training_days"]["dates"] == ["2023-01-02"]
+    assert "held-out days (1 dates, 2023-01-03" in format_record(record)
+
+
+def test_the_floor_of_a_day_sampling_scenario_is_measured_on_a_date(tiny_days):
+    from sbdata.env import make_config
+    from sbdata.floor import measure_floor
+
+    config = make_config(scenario=tiny_days, fidelity="grid")
+    result = measure_floor(config, date="2023-01-02")
+    assert result["start_local"] == "2023-01-02T00:00" and result["floor_row"] == "min-action"
+    default = measure_floor(config)
+    assert default["start_local"] == "2023-01-03T00:00"  # the first held-out date
+    with pytest.raises(ValueError, match="applies to day-sampling scenarios"):
+        measure_floor(make_config(scenario="sb1-summer", plan_scale=0.15, calibrated=False), date="2023-07-06")
