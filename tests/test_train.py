@@ -81,7 +81,9 @@ def test_iteration_schedule_seed_and_discount(tiny_datasets, tmp_path):
     from sbdata.train.common import evaluate_actor
 
     reloaded = evaluate_actor(make_config(**TINY_ENV), model.predict, 17321)
-    assert reloaded["episode_return"] == summary["last"]["episode_return"], "the reloaded policy acts as the trained one"
+    assert reloaded["episode_return"] == summary["last"]["episode_return"], (
+        "the reloaded policy acts as the trained one"
+    )
     assert summary["converged"]["last_k"] == 2
     e = summary["last"]
     assert e["total_cost_usd"] == pytest.approx(e["electricity_cost_usd"] + e["gas_cost_usd"])
