@@ -365,11 +365,7 @@ def grid_run_fields(scenario: Scenario, progress: bool = False) -> np.ndarray:
         progress=progress,
         snapshots=scenario.run_days,
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path.with_name(f"{scenario.reset_key()}-spinup.json"), {"scenario": scenario.name, "days": days})
-    tmp = path.with_suffix(".tmp.npy")
-    np.save(tmp, fields)
-    os.replace(tmp, path)
+    _save(path, fields, scenario, days)
     return fields
 
 
@@ -394,10 +390,17 @@ def grid_reset_field(scenario: Scenario, progress: bool = False) -> np.ndarray:
         field, days = operational_spinup(
             building, scenario.start_utc, scenario.spinup_days, policy, scenario.spinup_start_k, progress=progress
         )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_json(path.with_name(f"{scenario.reset_key()}-spinup.json"), {"scenario": scenario.name, "days": days})
+        _save(path, field, scenario, days)
+        return field
+    _save(path, field, scenario)
+    return field
+
+
+def _save(path: Path, field: np.ndarray, scenario: Scenario, days: list[dict] | None = None) -> None:
+    """Cache a grid field (atomically) and, for an operational run, its daily statistics beside it."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    if days is not None:
+        write_json(path.with_name(f"{scenario.reset_key()}-spinup.json"), {"scenario": scenario.name, "days": days})
     tmp = path.with_suffix(".tmp.npy")
     np.save(tmp, field)
     os.replace(tmp, path)
-    return field

@@ -35,6 +35,29 @@ def strip_times(metrics: list[dict]) -> list[dict]:
     return [{k: v for k, v in m.items() if not k.endswith("_s")} for m in metrics]
 
 
+def metrics(run_dir) -> list[dict]:
+    """A run's metric lines without their wall times."""
+    return strip_times([json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()])
+
+
+def crash_then_resume(cfg: SACTrainConfig, run_dir, monkeypatch) -> dict:
+    """Train with a power cut in the third episode's collection, then rerun the same command; its summary."""
+    real = online.collect_episode
+    calls = {"n": 0}
+
+    def dies_on_third(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt("power cut")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(online, "collect_episode", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        train_sac(cfg, run_dir)
+    monkeypatch.setattr(online, "collect_episode", real)
+    return train_sac(cfg, run_dir)
+
+
 def test_paper_defaults():
     cfg = SACTrainConfig()
     assert (cfg.collect_steps, cfg.updates_per_iteration, cfg.batch_size, cfg.buffer_capacity) == (
@@ -102,22 +125,8 @@ def test_iteration_schedule_seed_and_discount(tiny_datasets, tmp_path):
 def test_resume_equals_an_uninterrupted_run(tiny_datasets, tmp_path, monkeypatch):
     cfg = sac_config(iterations=3)
     full = train_sac(cfg, tmp_path / "full")
-    real = online.collect_episode
-    calls = {"n": 0}
-
-    def dies_on_third(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt("power cut")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(online, "collect_episode", dies_on_third)
-    with pytest.raises(KeyboardInterrupt):
-        train_sac(cfg, tmp_path / "resumed")
-    monkeypatch.setattr(online, "collect_episode", real)
-    resumed = train_sac(cfg, tmp_path / "resumed")
-    read = lambda d: strip_times([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()])  # noqa: E731
-    assert read(tmp_path / "resumed") == read(tmp_path / "full")
+    resumed = crash_then_resume(cfg, tmp_path / "resumed", monkeypatch)
+    assert metrics(tmp_path / "resumed") == metrics(tmp_path / "full")
     assert resumed["converged"] == full["converged"]
 
 
@@ -229,22 +238,8 @@ def test_kept_demonstrations_are_never_evicted_and_resume_exactly(tiny_datasets,
     fifo, none = _buffer_episodes(tmp_path / "fifo")
     assert none is None and not any(np.array_equal(e[0][:10], demos[0].observations[:10]) for e in fifo)
     # a crash and a resume end where the uninterrupted run ended
-    real = online.collect_episode
-    calls = {"n": 0}
-
-    def dies_on_third(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt("power cut")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(online, "collect_episode", dies_on_third)
-    with pytest.raises(KeyboardInterrupt):
-        train_sac(kept, tmp_path / "resumed")
-    monkeypatch.setattr(online, "collect_episode", real)
-    train_sac(kept, tmp_path / "resumed")
-    read = lambda d: strip_times([json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()])  # noqa: E731
-    assert read(tmp_path / "resumed") == read(tmp_path / "kept")
+    crash_then_resume(kept, tmp_path / "resumed", monkeypatch)
+    assert metrics(tmp_path / "resumed") == metrics(tmp_path / "kept")
 
 
 def test_a_fixed_temperature_stays_fixed(tiny_datasets, tmp_path):

@@ -123,6 +123,23 @@ def relabel(c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, occupants: np.ndarra
     return (w[..., 0] * c1 - w[..., 1] * c2 - w[..., 2] * c3) / (w[..., 0] + w[..., 1] + w[..., 2])
 
 
+def load_pieces(sources: list[Source], scenario, env: dict, seed: int, progress: bool = False) -> list[Piece]:
+    """A trainer's transitions of `sources` for its env keywords `env`: checked against the recipes' envs,
+    generated where not installed, drawn with `seed`, in the env's observation set and reward weights."""
+    from sbdata.datasets import ensure_installed
+    from sbdata.env import make_config
+
+    check_sources(sources, make_config(scenario=scenario, **env))
+    ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
+    return select(
+        sources,
+        seed,
+        env.get("observation", "sbsim"),
+        env.get("reward_weights"),
+        env.get("reward_weights_unoccupied"),
+    )
+
+
 def check_capacity(sources: list[Source], capacity: int) -> None:
     total = sum(s.transitions for s in sources)
     if total > capacity:

@@ -16,8 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
-from sbdata.datasets import ensure_installed
-from sbdata.train.buffers import check_sources, parse_mix, select
+from sbdata.train.buffers import load_pieces, parse_mix
 from sbdata.train.common import (
     RunDir,
     TrainingError,
@@ -100,15 +99,7 @@ def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
     sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
     if not sources or sum(s.transitions for s in sources) == 0:
         raise TrainingError("offline training needs a non-empty dataset mix")
-    check_sources(sources, eval_config(cfg.scenario, cfg.env))
-    ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
-    pieces = select(
-        sources,
-        cfg.seed,
-        cfg.env.get("observation", "sbsim"),
-        cfg.env.get("reward_weights"),
-        cfg.env.get("reward_weights_unoccupied"),
-    )
+    pieces = load_pieces(sources, cfg.scenario, cfg.env, cfg.seed, progress)
     buffer = replay_buffer([p.to_d3rlpy() for p in pieces])
     return buffer, {s.dataset_id: s.transitions for s in sources}
 

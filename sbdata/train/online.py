@@ -23,9 +23,8 @@ import numpy as np
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
-from sbdata.datasets import ensure_installed
 from sbdata.env import SB1Env
-from sbdata.train.buffers import check_capacity, check_sources, parse_mix, select
+from sbdata.train.buffers import check_capacity, load_pieces, parse_mix
 from sbdata.train.common import (
     RunDir,
     TrainingError,
@@ -126,15 +125,7 @@ def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
     """
     sources = parse_mix(cfg.buffer, cfg.scenario)
     check_capacity(sources, cfg.buffer_capacity)
-    check_sources(sources, eval_config(cfg.scenario, cfg.env))
-    ensure_installed([s.dataset_id for s in sources if s.transitions], progress=progress)
-    pieces = select(
-        sources,
-        cfg.seed,
-        cfg.env.get("observation", "sbsim"),
-        cfg.env.get("reward_weights"),
-        cfg.env.get("reward_weights_unoccupied"),
-    )
+    pieces = load_pieces(sources, cfg.scenario, cfg.env, cfg.seed, progress)
     counts = {s.dataset_id: s.transitions for s in sources}
     if cfg.keep_demonstrations:
         demos = sum(counts.values())
