@@ -182,7 +182,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     fields = grid_run_fields(scenario, progress=progress)
     dates = scenario.run_dates()
     train = scenario.training_dates()
-    fit_dates = [train[i] for i in np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)]
+    fit_dates = [train[i] for i in sorted(set(np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)))]
 
     def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
         saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}.npz"

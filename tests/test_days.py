@@ -151,3 +151,23 @@ def test_the_floor_of_a_day_sampling_scenario_is_measured_on_a_date(tiny_days):
     assert default["start_local"] == "2023-01-03T00:00"  # the first held-out date
     with pytest.raises(ValueError, match="applies to day-sampling scenarios"):
         measure_floor(make_config(scenario="sb1-summer", plan_scale=0.15, calibrated=False), date="2023-07-06")
+
+
+def test_fit_across_days_checks_every_held_out_date(tiny_days, tmp_path):
+    import json
+
+    from sbdata.fit_zone import run_fit_days
+    from sbdata.sim.zone_model import ZoneParams
+
+    week = tiny_days.replace(name="tiny-week", start_local="2023-01-03T00:00", days=2, sample_days=0)
+    report = run_fit_days(tiny_days, week, tmp_path, progress=False)
+    assert report["fit_dates"] == tiny_days.training_dates()
+    held = [d for d in report["days"] if not d["used_in_fit"]]
+    assert {d["date"] for d in held} == set(tiny_days.held_out_dates()) and len(held) == 4  # four policies
+    assert all(np.isfinite(d["zone_temp_rmse_k"]) and np.isfinite(d["cost_rel_err"]) for d in report["days"])
+    assert {r["policy"] for r in report["week"]["rows"]} == {"schedule", "min-action", "max-action", "random-hourly"}
+    assert all("worst_day_cost_rel_err" in r for r in report["week"]["rows"])
+    ZoneParams.load(tmp_path / report["network"])
+    with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+        assert d["nodes"].shape[0] == 3  # one node field per day of the run
+    assert json.loads((tmp_path / "zone" / f"{tiny_days.network_name()}-report.json").read_text())["scenario"]
