@@ -223,3 +223,28 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     path = out_dir / "zone" / f"{name}-report.json"
     path.write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+def days_table(report: dict) -> str:
+    """A days fit's report as Markdown: each checked date (fitted or held out) and the held-out week,
+    per policy: zone-temperature RMSE (K) and daily cost error against the grid."""
+    lines = [
+        "| date | | policy | zone T RMSE K | max abs K | grid $ | zone $ | cost error |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for d in report["days"]:
+        lines.append(
+            f"| {d['date']} | {'fitted' if d['used_in_fit'] else 'held out'} | {d['policy']} | "
+            f"{d['zone_temp_rmse_k']:.3f} | {d['zone_temp_max_abs_k']:.2f} | {d['grid_cost_usd']:.2f} | "
+            f"{d['zone_cost_usd']:.2f} | {100 * d['cost_rel_err']:+.2f}% |"
+        )
+    week = report.get("week")
+    if week:
+        for r in week["rows"]:
+            lines.append(
+                f"| week from {week['start']} | held out | {r['policy']} | {r['zone_temp_rmse_k']:.3f} "
+                f"(worst day {r['worst_day_rmse_k']:.3f}) | {r['zone_temp_max_abs_k']:.2f} | "
+                f"{r['grid_cost_usd']:.2f} | {r['zone_cost_usd']:.2f} | {100 * r['cost_rel_err']:+.2f}% (worst day "
+                f"{100 * r['worst_day_cost_rel_err']:.2f}%) |"
+            )
+    return "\n".join(lines)

@@ -156,11 +156,12 @@ def test_the_floor_of_a_day_sampling_scenario_is_measured_on_a_date(tiny_days):
 def test_fit_across_days_checks_every_held_out_date(tiny_days, tmp_path):
     import json
 
-    from sbdata.fit_zone import run_fit_days
+    from sbdata.fit_zone import days_table, run_fit_days
     from sbdata.sim.zone_model import ZoneParams
 
     week = tiny_days.replace(name="tiny-week", start_local="2023-01-03T00:00", days=2, sample_days=0)
     report = run_fit_days(tiny_days, week, tmp_path, progress=False)
+    assert "| held out |" in days_table(report) and "week from 2023-01-03" in days_table(report)
     assert report["fit_dates"] == tiny_days.training_dates()
     held = [d for d in report["days"] if not d["used_in_fit"]]
     assert {d["date"] for d in held} == set(tiny_days.held_out_dates()) and len(held) == 4  # four policies
