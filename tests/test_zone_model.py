@@ -11,7 +11,7 @@ from sbdata.sim.plan_generator import generate_sb1_plan
 from sbdata.sim.simulator import make_building
 from sbdata.sim.weather import SinusoidWeather
 from sbdata.sim.zone_fit import fit, record
-from sbdata.sim.zone_model import SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
+from sbdata.sim.zone_model import CENTRE_LAYER, SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
 
 from .conftest import TINY
 
@@ -109,3 +109,32 @@ def test_fit_rejects_a_horizon_longer_than_the_data(fitted):
     _, grid, _, data, _ = fitted
     with pytest.raises(ValueError, match="horizon must be in"):
         fit(grid, data, horizon=1000)
+
+
+def test_centre_nodes_split_large_cores_only(fitted, tmp_path):
+    """centre_cells adds a node for the air deep inside a zone's core; 0 leaves the layout as it was."""
+    _, grid, start, _, params = fitted
+    fp = grid.floorplan
+    plain, zl_plain = cell_nodes(fp)
+    assert np.array_equal(zl_plain[:, 0], params.node_zone) and np.array_equal(zl_plain[:, 1], params.node_layer)
+    nodes, zl = cell_nodes(fp, centre_cells=2)
+    assert (zl[:, 1] == CENTRE_LAYER).any() and len(zl) > len(zl_plain)
+    air = fp.zone_id.ravel() >= 0
+    assert np.array_equal(zl[nodes[air], 0], fp.zone_id.ravel()[air])  # still one zone per node
+    # A centre cell lies more than centre_cells from every cell of another zone or wall.
+    centre = np.flatnonzero((nodes >= 0) & (zl[np.maximum(nodes, 0), 1] == CENTRE_LAYER))
+    rows, cols = np.unravel_index(centre, fp.shape)
+    zone = fp.zone_id
+    for r, c in list(zip(rows, cols, strict=True))[:: max(1, len(rows) // 50)]:
+        assert (zone[r - 2 : r + 3, c - 2 : c + 3] == zone[r, c]).all()
+    # Fitted and stepped with that layout; saved and loaded with it; trajectories of another layout refused.
+    data = record(grid, start, 294.0, fit_policies()[:2], 24, centre_cells=2)
+    with pytest.raises(ValueError, match="record them with the same layout"):
+        fit(grid, data)
+    split = fit(grid, data, centre_cells=2)
+    model = ZoneModel.from_params(split, fp)
+    new, _, _ = model.advance(model.initial(290.0, 1), np.zeros((1, grid.n_zones)), np.full(1, 290.0))
+    np.testing.assert_allclose(new, 290.0, atol=1e-9)
+    split.save(tmp_path / "split.npz")
+    assert ZoneParams.load(tmp_path / "split.npz").centre_cells == 2
+    assert ZoneModel.from_params(ZoneParams.load(tmp_path / "split.npz"), fp).params.n_nodes == len(zl)

@@ -24,7 +24,16 @@ from scipy.optimize import nnls
 from tqdm import tqdm
 
 from sbdata.sim.simulator import Building, reset, step
-from sbdata.sim.zone_model import LAYER_EDGES_CELLS, SHELL_LAYER, ZoneParams, cell_nodes, node_means, zone_adjacency
+from sbdata.sim.zone_model import (
+    AIR_LAYERS,
+    LAYER_EDGES_CELLS,
+    SHELL_LAYER,
+    WALL_LAYER,
+    ZoneParams,
+    cell_nodes,
+    node_means,
+    zone_adjacency,
+)
 
 # A policy for recording: (UTC times (B,), step index) -> native (water_k, air_k), each (B,).
 RecordPolicy = Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]]
@@ -61,12 +70,13 @@ def record(
     seeds: Sequence[int] | None = None,
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS,
     progress: bool = False,
+    centre_cells: int = 0,
 ) -> Trajectory:
     """Run `len(policies)` grid buildings side by side for `n_steps` and record them as nodes."""
     if building.fidelity != "grid":
         raise ValueError("record() needs a grid-fidelity building")
     b = len(policies)
-    cell_node, zl = cell_nodes(building.floorplan, layer_edges)
+    cell_node, zl = cell_nodes(building.floorplan, layer_edges, centre_cells)
     n = len(zl)
     state = reset(building, start_utc, b, initial_temp, seeds=list(seeds or range(b)), n_steps=n_steps)
     out = {f: [] for f in Trajectory.fields()}
@@ -95,6 +105,7 @@ def fit(
     ridge: float = 1e-6,
     horizon: int = 12,
     meta: dict | None = None,
+    centre_cells: int = 0,
 ) -> ZoneParams:
     """Least-squares `ZoneParams` of `building`'s plan from recorded grid trajectories.
 
@@ -103,10 +114,15 @@ def fit(
     and windows keep that noise from biasing the couplings low.
     """
     fp = building.floorplan
-    cell_node, zl = cell_nodes(fp, layer_edges)
+    cell_node, zl = cell_nodes(fp, layer_edges, centre_cells)
+    if cell_node.max() + 1 != data.nodes_pre.shape[-1]:
+        raise ValueError(
+            f"the trajectories hold {data.nodes_pre.shape[-1]} nodes, the layout (layer_edges {layer_edges}, "
+            f"centre_cells {centre_cells}) gives {cell_node.max() + 1}: record them with the same layout"
+        )
     n, z = len(zl), fp.n_zones
     counts = np.bincount(cell_node[cell_node >= 0], minlength=n).astype(np.float64)
-    is_air = zl[:, 1] <= 2
+    is_air = np.isin(zl[:, 1], AIR_LAYERS)
     air_counts = np.where(is_air, counts, 0.0)
     zone_cells = np.bincount(zl[:, 0], weights=air_counts, minlength=z)
     weight = air_counts / zone_cells[zl[:, 0]]
@@ -123,8 +139,12 @@ def fit(
     bq_rows, bq_cols, bq_vals = [], [], []
     e = np.zeros(n)
     nodes_of_zone = [np.flatnonzero(zl[:, 0] == i) for i in range(z)]
+    # The node that touches the outside: the outermost wall layer, or the air nearest the exterior wall.
     outermost = np.array(
-        [zl[nodes, 1].max() if zl[nodes, 1].max() >= 3 else zl[nodes, 1].min() for nodes in nodes_of_zone]
+        [
+            max(w) if (w := [x for x in zl[nodes, 1] if x in (WALL_LAYER, SHELL_LAYER)]) else zl[nodes, 1].min()
+            for nodes in nodes_of_zone
+        ]
     )
     for p in range(n):
         zone = zl[p, 0]
@@ -188,6 +208,7 @@ def fit(
         rec_const=float(r[3]),
         layer_edges=layer_edges,
         meta=dict(meta or {}),
+        centre_cells=centre_cells,
     )
 
 

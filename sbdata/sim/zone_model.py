@@ -29,7 +29,9 @@ from sbdata.sim.jit import batch_kernel, inline_kernel
 LAYER_EDGES_CELLS = (5, 20)
 WALL_LAYER = 3  # exterior wall behind the shell
 SHELL_LAYER = 4  # exterior-wall cells touching outside space
-N_LAYERS = 5
+CENTRE_LAYER = 5  # with `centre_cells`: core air farther than that from the zone's boundary
+N_LAYERS = 6
+AIR_LAYERS = (0, 1, 2, CENTRE_LAYER)
 
 
 @dataclass(frozen=True)
@@ -37,7 +39,7 @@ class ZoneParams:
     """Fitted parameters of a zone network; `save`/`load` write and read one `.npz`."""
 
     node_zone: np.ndarray  # (n,) zone of each node
-    node_layer: np.ndarray  # (n,) 0 = nearest the exterior wall, 1 = next layer, 2 = core
+    node_layer: np.ndarray  # (n,) 0 = nearest the exterior wall, 1 = next layer, 2 = core, 3-4 wall, 5 centre
     node_weight: np.ndarray  # (n,) share of its zone's air cells (0 for wall nodes)
     a: sp.csr_matrix  # (n, n)
     bq: sp.csr_matrix  # (n, Z) K per W
@@ -48,6 +50,7 @@ class ZoneParams:
     rec_const: float
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS
     meta: dict = field(default_factory=dict)
+    centre_cells: int = 0  # > 0: core air farther than this many cells from the zone's boundary is a node
 
     @property
     def n_nodes(self) -> int:
@@ -72,6 +75,7 @@ class ZoneParams:
             rec=np.array([self.rec_out, self.rec_const]),
             layer_edges=np.array(self.layer_edges),
             meta=np.array(repr(self.meta)),
+            centre_cells=np.array(self.centre_cells),
         )
 
     @classmethod
@@ -93,19 +97,30 @@ class ZoneParams:
                 rec_const=float(d["rec"][1]),
                 layer_edges=tuple(int(v) for v in d["layer_edges"]),
                 meta=ast.literal_eval(str(d["meta"])),
+                centre_cells=int(d["centre_cells"]) if "centre_cells" in d else 0,
             )
 
 
-def cell_nodes(fp: FloorPlan, layer_edges: tuple[int, int] = LAYER_EDGES_CELLS) -> tuple[np.ndarray, np.ndarray]:
+def cell_nodes(
+    fp: FloorPlan, layer_edges: tuple[int, int] = LAYER_EDGES_CELLS, centre_cells: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Node index of every cell (flat (H*W,), -1 for cells in no node) and each node's (zone, layer), (n, 2).
 
     Layers 0, 1, 2 are a zone's air by distance from the exterior wall; layers 3 and 4 are the exterior
-    wall next to it (`WALL_LAYER` inside, `SHELL_LAYER` touching outside space), where its heat leaks. Nodes
-    are numbered zone by zone, layers in order, skipping empty ones.
+    wall next to it (`WALL_LAYER` inside, `SHELL_LAYER` touching outside space), where its heat leaks. With
+    `centre_cells` > 0 the core's air farther than that from any cell outside the zone is its own node
+    (`CENTRE_LAYER`): a large zone's middle, which the heat crossing its walls reaches last. Nodes are
+    numbered zone by zone, layers in order, skipping empty ones.
     """
     distance = ndimage.distance_transform_cdt(~fp.exterior_wall, metric="chessboard")
     layer = np.where(distance <= layer_edges[0], 0, np.where(distance <= layer_edges[1], 1, 2))
     zone = fp.zone_id
+    if centre_cells > 0:
+        # A zone's boundary: its cells with a neighbour (8-connected) outside it.
+        labels = np.where(zone >= 0, zone, -1)
+        edge = ndimage.grey_dilation(labels, size=(3, 3)) != ndimage.grey_erosion(labels, size=(3, 3))
+        inside = ndimage.distance_transform_cdt(~edge, metric="chessboard")
+        layer = np.where((layer == 2) & (inside > centre_cells), CENTRE_LAYER, layer)
     key = np.where(zone >= 0, zone * N_LAYERS + layer, -1)
     # Exterior-wall cells within 4 cells of a zone's air join that zone's wall nodes: the shell (next to
     # outside space) and the wall behind it.
@@ -249,7 +264,7 @@ class ZoneModel:
 
     @classmethod
     def from_params(cls, params: ZoneParams, fp: FloorPlan) -> ZoneModel:
-        nodes, zl = cell_nodes(fp, params.layer_edges)
+        nodes, zl = cell_nodes(fp, params.layer_edges, params.centre_cells)
         if len(zl) != params.n_nodes or not (
             np.array_equal(zl[:, 0], params.node_zone) and np.array_equal(zl[:, 1], params.node_layer)
         ):

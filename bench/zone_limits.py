@@ -1,0 +1,128 @@
+"""What limits the zone fidelity across days: measurements behind docs/validation.md's days tables.
+
+    python bench/zone_limits.py --scenario sb1-winter-days --work /tmp/fitwork17
+    python bench/zone_limits.py --scenario sb1-winter-days --date 2023-01-29 --work DIR
+
+For one day-sampling scenario, at full size:
+
+1. the grid's own spread: a held-out date recorded again with other shuffle seeds (the floor any
+   deterministic network is measured against);
+2. the state a node network leaves out: the grid run again from the date's start field with every node's
+   cells set to the node's mean, against the grid from the field itself;
+3. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
+   the structure and the fit: the shipped one, 3-hour fit windows, and a centre node in every large core
+   (`centre_cells`), each checked in closed loop on every held-out date.
+
+`--work` holds recorded grid days and reuses them (the same files `sbdata fit-zone --work` writes for the
+shipped layout); without it every grid day is recorded again (about a minute each, 15 per layout).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sbdata.fit_zone import FIT_DAYS, POLICY_NAMES, _check_day, _concat, fit_policies
+from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
+from sbdata.scenarios import build as build_building
+from sbdata.sim.zone_fit import Trajectory, fit, record
+from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
+
+CENTRE_CELLS = 10
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="sb1-winter-days")
+    ap.add_argument("--date", help="held-out date for parts 1 and 2 (default: the last)")
+    ap.add_argument("--work", type=Path, help="folder of recorded grid days, reused")
+    args = ap.parse_args()
+    sc = get_scenario(args.scenario)
+    grid = build_building(sc, fidelity="grid")
+    fields = grid_run_fields(sc, progress=True)
+    dates, train, held = sc.run_dates(), sc.training_dates(), sc.held_out_dates()
+    date = args.date or held[-1]
+    if date not in held:
+        raise SystemExit(f"--date {date} is not a held-out date of {sc.name}: {', '.join(held)}")
+    fit_dates = [train[i] for i in sorted(set(np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)))]
+
+    def recorded(d: str, centre_cells: int = 0) -> Trajectory:
+        tag = "" if centre_cells == 0 else f"-centre{centre_cells}"
+        saved = None if args.work is None else args.work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}{tag}.npz"
+        if saved is not None and saved.exists():
+            with np.load(saved) as f:
+                return Trajectory(**{k: f[k] for k in Trajectory.fields()})
+        t = time.perf_counter()
+        traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
+                      centre_cells=centre_cells)  # fmt: skip
+        print(f"  recorded {d} (centre_cells {centre_cells}) in {time.perf_counter() - t:.0f} s", flush=True)
+        if saved is not None:
+            saved.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(saved, **{k: getattr(traj, k) for k in Trajectory.fields()})
+        return traj
+
+    def compare(label: str, other: Trajectory, ref: Trajectory) -> dict:
+        e = other.zone_post - ref.zone_post
+        rows = {}
+        for b, p in enumerate(POLICY_NAMES):
+            c0, c1 = ref.cost_usd[:, b].sum(), other.cost_usd[:, b].sum()
+            rows[p] = {"rmse_k": float(np.sqrt((e[:, b] ** 2).mean())), "cost_rel_err": float(c1 / c0 - 1.0)}
+            print(f"  {label}, {p}: zone T RMSE {rows[p]['rmse_k']:.3f} K, cost {100 * rows[p]['cost_rel_err']:+.2f}%")
+        return rows
+
+    print(f"{sc.name}, full size, on {platform.processor() or platform.machine()}", flush=True)
+    result: dict = {"scenario": sc.name, "date": date}
+    ref = recorded(date)
+    field = fields[dates.index(date)]
+    print(f"1. the grid against itself with other shuffle seeds, {date}:", flush=True)
+    again = record(grid, sc.date_start_utc(date), field, fit_policies(), STEPS_PER_DAY, seeds=[100, 101, 102, 103])
+    result["shuffle_seeds"] = compare("other seeds", again, ref)
+
+    print(f"2. the grid from its start field flattened to node means, {date}:", flush=True)
+    cn, zl = cell_nodes(grid.floorplan)
+    means = node_means(cn, len(zl), field.reshape(1, -1))[0]
+    flat = field.ravel().copy()
+    flat[cn >= 0] = means[cn[cn >= 0]]
+    air = [p for p in range(len(zl)) if zl[p, 1] in AIR_LAYERS]
+    spread = float(np.mean([field.ravel()[cn == p].std() for p in air]))
+    print(f"  the start field's air varies by {spread:.2f} K (std within a node, mean over air nodes)")
+    flat_run = record(grid, sc.date_start_utc(date), flat.reshape(field.shape), fit_policies(), STEPS_PER_DAY)
+    result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
+
+    print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
+    result["networks"] = {}
+    for label, horizon, centre in (("shipped", 12, 0), ("3-hour windows", 36, 0), ("centre nodes", 12, CENTRE_CELLS)):
+        params = fit(grid, _concat([recorded(d, centre) for d in fit_dates]), horizon=horizon, centre_cells=centre)
+        model = ZoneModel.from_params(params, grid.floorplan)
+        zone = build_building(sc, fidelity="zone", zone_params=params)
+        rows = [
+            r
+            for d in held
+            for r in _check_day(
+                zone, recorded(d, centre), sc.date_start_utc(d), fields[dates.index(d)], model, STEPS_PER_DAY
+            )  # fmt: skip
+        ]
+        rmse = [r["zone_temp_rmse_k"] for r in rows]
+        cost = [abs(r["cost_rel_err"]) for r in rows]
+        result["networks"][label] = {
+            "nodes": params.n_nodes,
+            "rmse_mean_k": float(np.mean(rmse)),
+            "rmse_max_k": float(np.max(rmse)),
+            "cost_abs_err_mean": float(np.mean(cost)),
+            "cost_abs_err_max": float(np.max(cost)),
+        }
+        print(
+            f"  {label} ({params.n_nodes} nodes): zone T RMSE mean {np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; "
+            f"|cost error| mean {100 * np.mean(cost):.2f}%, worst {100 * np.max(cost):.2f}%",
+            flush=True,
+        )
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
