@@ -14,7 +14,7 @@ floor, the search finds it. The winners are then confirmed at grid fidelity (`co
 from __future__ import annotations
 
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import MISSING, asdict, dataclass, fields
 
 import numpy as np
 from tqdm import tqdm
@@ -184,16 +184,23 @@ def search_floor(
 
 
 def scenario_digest(config: EnvConfig) -> str:
-    """Names what a floor was searched on: the scenario's settings and its zone network's bytes."""
+    """Names what a floor was searched on: the scenario's settings that differ from `Scenario`'s defaults,
+    the physics and the zone network's bytes. A setting added later with a default, or a reworded
+    description, leaves the digest (and so the floors found by it) as it was."""
     import hashlib
     import json
 
     from sbdata.scenarios import zone_params_path
 
     sc = config.resolve()
+    settings = {
+        f.name: getattr(sc, f.name)
+        for f in fields(sc)
+        if f.name != "description" and (f.default is MISSING or getattr(sc, f.name) != f.default)
+    }
     params = zone_params_path(sc)
     text = json.dumps(
-        [asdict(sc), config.physics, params.read_bytes().hex() if params else None], sort_keys=True, default=str
+        [settings, config.physics, params.read_bytes().hex() if params else None], sort_keys=True, default=str
     )
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 

@@ -129,3 +129,23 @@ def test_hourly_policy_follows_the_local_hour():
 
 
 TINY_KW = {"plan_scale": 0.15, "calibrated": False}
+
+
+@pytest.mark.parametrize("name", ["sb1-summer", "sb1-winter", "sb1-shoulder", "sb1-summer-days", "sb1-winter-days",
+                                  "sb1-shoulder-days"])  # fmt: skip
+def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monkeypatch):
+    """The package's floors are found by the digest of the scenario as it is now: a setting added to
+    Scenario with a default (as the day-sampling ones were) must not orphan them."""
+    from sbdata.env import EnvConfig
+    from sbdata.floor_search import floor_path, scenario_digest
+    from sbdata.scenarios import DATA_DIR, SCENARIOS
+
+    config = EnvConfig(scenario=name)
+    path = floor_path(config)
+    assert path is not None and path.parent == DATA_DIR / "floor", f"no searched floor ships for {name}"
+    assert json.loads(path.read_text())["digest"] == scenario_digest(config)
+    digest = scenario_digest(config)
+    monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(description="reworded"))
+    assert scenario_digest(config) == digest
+    monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(evaluation_seed=1))
+    assert scenario_digest(config) != digest
