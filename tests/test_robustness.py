@@ -82,19 +82,31 @@ def test_the_study_bar_moves_as_each_run_finishes(tiny_datasets, tmp_path, monke
 SLOW_SPEC = TINY_SPEC.replace("iterations = 2", "iterations = 30").replace("seeds = [0, 1]", "seeds = [0, 1, 2, 3]")
 
 
-def test_ctrl_c_stops_a_study_at_once_and_it_resumes(tiny_datasets, tmp_path):
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as a shell starts a background job (`cmd &`)
+
+
+@pytest.mark.parametrize(
+    "stop, background",
+    [(signal.SIGINT, False), (signal.SIGINT, True), (signal.SIGTERM, False)],
+    ids=["ctrl-c", "kill-int-background", "sigterm"],
+)
+def test_ctrl_c_stops_a_study_at_once_and_it_resumes(tiny_datasets, tmp_path, stop, background):
     spec = write(tmp_path, SLOW_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = "empty"'))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "sbdata.cli", "study", "run", str(spec), "--out", str(out), "--workers", "2"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ),
+        preexec_fn=_ignore_sigint if background else None,
+    )  # fmt: skip
     deadline = time.time() + 240
     while time.time() < deadline and not list((out / "records").glob("*.json")):
         time.sleep(0.2)
     assert list((out / "records").glob("*.json")), "no run finished in time"
-    proc.send_signal(signal.SIGINT)  # to the parent only: it must stop its workers itself
+    proc.send_signal(stop)  # to the parent only: it must stop its workers itself
     t = time.time()
     _, err = proc.communicate(timeout=60)
-    assert time.time() - t < 15, "Ctrl-C took more than 15 s to stop the study"
+    assert time.time() - t < 15, f"{stop.name} took more than 15 s to stop the study"
     assert proc.returncode == 130 and "rerun the same command to resume" in err and "Traceback" not in err
     done = len(list((out / "records").glob("*.json")))
     assert 1 <= done < 8

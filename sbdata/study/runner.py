@@ -7,14 +7,20 @@ once, then reported in `records/<id>.failed.json`. A directory made by another s
 
 The spec is checked completely (every run's trainer settings, env keywords and mix) before anything
 is written. The progress bar moves as each run finishes. Ctrl-C stops at once: queued runs are
-dropped, running ones are stopped (they keep their last checkpoint), finished records stay.
+dropped, running ones are stopped (they keep their last checkpoint), finished records stay. SIGTERM
+(`kill`, a batch scheduler's stop) and SIGINT sent to a study started in the background (which the
+shell started with SIGINT ignored) stop it the same way.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from multiprocessing import get_context
 from multiprocessing.connection import wait
 from pathlib import Path
@@ -152,6 +158,24 @@ def warm_up(spec: StudySpec, progress: bool = False) -> None:
         env.step(env.action_space.sample() * 0.0)
 
 
+@contextmanager
+def _stop_signals() -> Iterator[None]:
+    """SIGTERM and SIGINT raise KeyboardInterrupt here while the study runs (in the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
 def run_study(
     spec_path: str | Path,
     out_dir: str | Path,
@@ -176,21 +200,22 @@ def run_study(
     )  # fmt: skip
     todo = list(pending)
     try:
-        while todo:
-            retry = []
-            for run, result in _execute(todo, out, workers, backend, ray_address, bar):
-                attempts[run.run_id] += 1
-                if result["status"] == "ok":
-                    (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
-                    failed.pop(run.run_id, None)
-                    bar.update(1)
-                elif attempts[run.run_id] <= RETRIES:
-                    retry.append(run)
-                else:
-                    failed[run.run_id] = result
-                    write_json(out / "records" / f"{run.run_id}.failed.json", result)
-                    bar.update(1)
-            todo = retry
+        with _stop_signals():
+            while todo:
+                retry = []
+                for run, result in _execute(todo, out, workers, backend, ray_address, bar):
+                    attempts[run.run_id] += 1
+                    if result["status"] == "ok":
+                        (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
+                        failed.pop(run.run_id, None)
+                        bar.update(1)
+                    elif attempts[run.run_id] <= RETRIES:
+                        retry.append(run)
+                    else:
+                        failed[run.run_id] = result
+                        write_json(out / "records" / f"{run.run_id}.failed.json", result)
+                        bar.update(1)
+                todo = retry
     except KeyboardInterrupt:
         done = sum((out / "records" / f"{r.run_id}.json").exists() for r in runs)
         raise StudyInterrupted(
