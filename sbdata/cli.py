@@ -472,10 +472,13 @@ def floor_search(args: argparse.Namespace) -> int:
         return 0
     settings = SearchSettings(generations=args.generations, popsize=args.popsize, seed=args.seed)
     result = run_floor_search(config, out, settings, grid=not args.no_grid, progress=True)
+    days = config.resolve().days
     for kind in ("unconstrained", "constrained"):
         r = result[kind]
         d = r["day"]
-        line = f"{kind}: ${d['total_cost_usd']:.2f}/day, comfort {d['comfort_violation_pct']:.2f}% (zone fidelity)"
+        cost = d["total_cost_usd"]
+        spent = f"${cost:.2f}/day" if days == 1 else f"${cost:.2f} over {days} days (${cost / days:.2f}/day)"
+        line = f"{kind}: {spent}, comfort {d['comfort_violation_pct']:.2f}% (zone fidelity)"
         if "grid" in r:
             g = r["grid"]
             line += (
