@@ -184,24 +184,24 @@ def search_floor(
 
 
 def scenario_digest(config: EnvConfig) -> str:
-    """Names what a floor was searched on: the scenario's settings that differ from `Scenario`'s defaults,
-    the physics and the zone network's bytes. A setting added later with a default, or a reworded
-    description, leaves the digest (and so the floors found by it) as it was."""
+    """Names what a floor was searched on: the scenario's settings that differ from `Scenario`'s defaults
+    (after the config's overrides) and the zone network's bytes. A setting added later with a default, a
+    reworded description, or an override equal to the scenario's own value leaves the digest (and so the
+    floors found by it) as it was; refitting the network changes it, and the floors must be searched again."""
     import hashlib
     import json
 
     from sbdata.scenarios import zone_params_path
 
-    sc = config.resolve()
-    settings = {
-        f.name: getattr(sc, f.name)
-        for f in fields(sc)
-        if f.name != "description" and (f.default is MISSING or getattr(sc, f.name) != f.default)
-    }
+    sc = config.resolve()  # the config's overrides (physics included) are in the scenario's settings
+    settings = {}
+    for f in fields(sc):
+        default = f.default if f.default_factory is MISSING else f.default_factory()
+        value = getattr(sc, f.name)
+        if f.name != "description" and (default is MISSING or value != default):
+            settings[f.name] = value
     params = zone_params_path(sc)
-    text = json.dumps(
-        [settings, config.physics, params.read_bytes().hex() if params else None], sort_keys=True, default=str
-    )
+    text = json.dumps([settings, params.read_bytes().hex() if params else None], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 

@@ -131,8 +131,9 @@ def test_hourly_policy_follows_the_local_hour():
 TINY_KW = {"plan_scale": 0.15, "calibrated": False}
 
 
-@pytest.mark.parametrize("name", ["sb1-summer", "sb1-winter", "sb1-shoulder", "sb1-summer-days", "sb1-winter-days",
-                                  "sb1-shoulder-days"])  # fmt: skip
+@pytest.mark.parametrize(
+    "name", [f"sb1-{climate}{kind}" for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
+)
 def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monkeypatch):
     """The package's floors are found by the digest of the scenario as it is now: a setting added to
     Scenario with a default (as the day-sampling ones were) must not orphan them."""
@@ -145,6 +146,7 @@ def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monke
     assert path is not None and path.parent == DATA_DIR / "floor", f"no searched floor ships for {name}"
     assert json.loads(path.read_text())["digest"] == scenario_digest(config)
     digest = scenario_digest(config)
+    assert scenario_digest(EnvConfig(scenario=name, physics=config.resolve().physics)) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(description="reworded"))
     assert scenario_digest(config) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(evaluation_seed=1))

@@ -108,7 +108,8 @@ def cell_nodes(
 
     Layers 0, 1, 2 are a zone's air by distance from the exterior wall; layers 3 and 4 are the exterior
     wall next to it (`WALL_LAYER` inside, `SHELL_LAYER` touching outside space), where its heat leaks. With
-    `centre_cells` > 0 the core's air farther than that from any cell outside the zone is its own node
+    `centre_cells` > 0 the core's air more than that many cells from the zone's edge (its cells next to a
+    cell outside it) is its own node
     (`CENTRE_LAYER`): a large zone's middle, which the heat crossing its walls reaches last. Nodes are
     numbered zone by zone, layers in order, skipping empty ones.
     """

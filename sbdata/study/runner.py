@@ -160,7 +160,8 @@ def warm_up(spec: StudySpec, progress: bool = False) -> None:
 
 @contextmanager
 def _stop_signals() -> Iterator[None]:
-    """SIGTERM and SIGINT raise KeyboardInterrupt here while the study runs (in the main thread only)."""
+    """SIGTERM and SIGINT raise KeyboardInterrupt here while the study runs (in the main thread only; on the
+    Ray backend, Ray installs its own SIGTERM handler when it starts)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -173,7 +174,8 @@ def _stop_signals() -> Iterator[None]:
         yield
     finally:
         for s, handler in previous.items():
-            signal.signal(s, handler)
+            if handler is not None:  # None: a handler set outside Python, which cannot be put back
+                signal.signal(s, handler)
 
 
 def run_study(
