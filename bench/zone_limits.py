@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.fit_zone import FIT_DAYS, POLICY_NAMES, _check_day, _concat, fit_policies
+from sbdata.fit_zone import POLICY_NAMES, _check_day, fit_policies, fitting_dates
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
 from sbdata.sim.zone_fit import Trajectory, fit, record
@@ -45,26 +45,24 @@ def main() -> None:
     sc = get_scenario(args.scenario)
     grid = build_building(sc, fidelity="grid")
     fields = grid_run_fields(sc, progress=True)
-    dates, train, held = sc.run_dates(), sc.training_dates(), sc.held_out_dates()
+    dates, held = sc.run_dates(), sc.held_out_dates()
     date = args.date or held[-1]
     if date not in held:
         raise SystemExit(f"--date {date} is not a held-out date of {sc.name}: {', '.join(held)}")
-    fit_dates = [train[i] for i in sorted(set(np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)))]
+    fit_dates = fitting_dates(sc)
 
     def recorded(d: str, centre_cells: int = 0) -> Trajectory:
         tag = "" if centre_cells == 0 else f"-centre{centre_cells}"
         saved = None if args.work is None else args.work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}{tag}.npz"
-        if saved is not None and saved.exists():
-            with np.load(saved) as f:
-                return Trajectory(**{k: f[k] for k in Trajectory.fields()})
-        t = time.perf_counter()
-        traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
-                      centre_cells=centre_cells)  # fmt: skip
-        print(f"  recorded {d} (centre_cells {centre_cells}) in {time.perf_counter() - t:.0f} s", flush=True)
-        if saved is not None:
-            saved.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(saved, **{k: getattr(traj, k) for k in Trajectory.fields()})
-        return traj
+
+        def make() -> Trajectory:
+            t = time.perf_counter()
+            traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
+                          centre_cells=centre_cells)  # fmt: skip
+            print(f"  recorded {d} (centre_cells {centre_cells}) in {time.perf_counter() - t:.0f} s", flush=True)
+            return traj
+
+        return Trajectory.cached(saved, make)
 
     def compare(label: str, other: Trajectory, ref: Trajectory) -> dict:
         e = other.zone_post - ref.zone_post
@@ -97,7 +95,8 @@ def main() -> None:
     print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     result["networks"] = {}
     for label, horizon, centre in (("shipped", 12, 0), ("3-hour windows", 36, 0), ("centre nodes", 12, CENTRE_CELLS)):
-        params = fit(grid, _concat([recorded(d, centre) for d in fit_dates]), horizon=horizon, centre_cells=centre)
+        data = Trajectory.concat([recorded(d, centre) for d in fit_dates])
+        params = fit(grid, data, horizon=horizon, centre_cells=centre)
         model = ZoneModel.from_params(params, grid.floorplan)
         zone = build_building(sc, fidelity="zone", zone_params=params)
         rows = [

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -39,14 +40,9 @@ def main() -> None:
     days = []
     for start_k in (294.0, 296.0):
         path = args.work / f"ref-plan-{start_k:g}.npz"
-        if path.exists():
-            with np.load(path) as d:
-                days.append(Trajectory(**{f: d[f] for f in Trajectory.fields()}))
-            continue
-        traj = record(grid, START_UTC, start_k, fit_policies(), 288, progress=True)
-        args.work.mkdir(parents=True, exist_ok=True)
-        np.savez(path, **{f: getattr(traj, f) for f in Trajectory.fields()})
-        days.append(traj)
+        days.append(
+            Trajectory.cached(path, partial(record, grid, START_UTC, start_k, fit_policies(), 288, progress=True))
+        )
     params = fit(grid, Trajectory.concat(days))
     zone = make_building(plan, weather, fidelity="zone", zone_params=params)
     print("| run | zone T RMSE vs sbsim (K) | max abs (K) | cost sbsim $ | cost zone $ | rel | CO2 rel |")

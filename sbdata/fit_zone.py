@@ -65,14 +65,9 @@ def closed_loop(
 
 def _recorded_day(sc: Scenario, grid, label: str, initial, work_dir: Path | None, progress: bool) -> Trajectory:
     saved = None if work_dir is None else work_dir / f"grid-{sc.name}-{sc.reset_key()}-{label}.npz"
-    if saved is not None and saved.exists():
-        with np.load(saved) as d:
-            return Trajectory(**{f: d[f] for f in Trajectory.fields()})
-    traj = record(grid, sc.start_utc, initial, fit_policies(), sc.n_steps, progress=progress)
-    if saved is not None:
-        saved.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(saved, **{f: getattr(traj, f) for f in Trajectory.fields()})
-    return traj
+    return Trajectory.cached(
+        saved, lambda: record(grid, sc.start_utc, initial, fit_policies(), sc.n_steps, progress=progress)
+    )
 
 
 def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = None, progress: bool = True) -> dict:
@@ -109,8 +104,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
         for i, (label, initial, traj) in enumerate(days):
             init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
             zone_run = closed_loop(zone_building, sc.start_utc, init, fit_policies(), sc.n_steps)
-            err = zone_run["zone_temp"] - traj.zone_post
-            grid_cost, grid_co2 = traj.cost_usd.sum(axis=0), traj.co2_kg.sum(axis=0)
+            grid_co2 = traj.co2_kg.sum(axis=0)
             for b, policy in enumerate(POLICY_NAMES):
                 report["days"].append(
                     {
@@ -118,11 +112,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
                         "start": label,
                         "used_in_fit": i == 0,
                         "policy": policy,
-                        "zone_temp_rmse_k": float(np.sqrt((err[:, b] ** 2).mean())),
-                        "zone_temp_max_abs_k": float(np.abs(err[:, b]).max()),
-                        "grid_cost_usd": float(grid_cost[b]),
-                        "zone_cost_usd": float(zone_run["cost_usd"][b]),
-                        "cost_rel_err": float(zone_run["cost_usd"][b] / grid_cost[b] - 1.0),
+                        **_error_row(zone_run, traj, b),
                         "grid_co2_kg": float(grid_co2[b]),
                         "zone_co2_kg": float(zone_run["co2_kg"][b]),
                         "co2_rel_err": float(zone_run["co2_kg"][b] / grid_co2[b] - 1.0),
@@ -139,9 +129,23 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
 FIT_DAYS = 8  # training dates a day-sampling scenario's network is fitted on
 
 
-def _concat(trajectories: list[Trajectory]) -> Trajectory:
-    """Recorded days side by side: one trajectory of all their buildings (axis 1)."""
-    return Trajectory(**{f: np.concatenate([getattr(t, f) for t in trajectories], axis=1) for f in Trajectory.fields()})
+def fitting_dates(scenario: Scenario) -> list[str]:
+    """The `FIT_DAYS` training dates a day-sampling scenario's network is fitted on, evenly spaced."""
+    train = scenario.training_dates()
+    return [train[i] for i in sorted(set(np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)))]
+
+
+def _error_row(zone_run: dict, grid_traj: Trajectory, b: int) -> dict:
+    """Building `b`'s zone-fidelity run against the grid's: zone-temperature RMSE and max (K), costs ($)."""
+    err = zone_run["zone_temp"][:, b] - grid_traj.zone_post[:, b]
+    grid_cost = float(grid_traj.cost_usd[:, b].sum())
+    return {
+        "zone_temp_rmse_k": float(np.sqrt((err**2).mean())),
+        "zone_temp_max_abs_k": float(np.abs(err).max()),
+        "grid_cost_usd": grid_cost,
+        "zone_cost_usd": float(zone_run["cost_usd"][b]),
+        "cost_rel_err": float(zone_run["cost_usd"][b] / grid_cost - 1.0),
+    }
 
 
 def _check_day(zone_building, grid_traj: Trajectory, start_utc: float, initial, model, n_steps: int) -> list[dict]:
@@ -149,17 +153,9 @@ def _check_day(zone_building, grid_traj: Trajectory, start_utc: float, initial, 
     init = model.field_to_nodes(initial)[0]
     zone_run = closed_loop(zone_building, start_utc, init, fit_policies(), n_steps)
     err = zone_run["zone_temp"] - grid_traj.zone_post
-    grid_cost = grid_traj.cost_usd.sum(axis=0)
     rows = []
     for b, policy in enumerate(POLICY_NAMES):
-        row = {
-            "policy": policy,
-            "zone_temp_rmse_k": float(np.sqrt((err[:, b] ** 2).mean())),
-            "zone_temp_max_abs_k": float(np.abs(err[:, b]).max()),
-            "grid_cost_usd": float(grid_cost[b]),
-            "zone_cost_usd": float(zone_run["cost_usd"][b]),
-            "cost_rel_err": float(zone_run["cost_usd"][b] / grid_cost[b] - 1.0),
-        }
+        row = {"policy": policy, **_error_row(zone_run, grid_traj, b)}
         if n_steps > STEPS_PER_DAY:  # a week: the worst of its days too
             days = n_steps // STEPS_PER_DAY
             g = grid_traj.cost_usd[:, b].reshape(days, STEPS_PER_DAY).sum(axis=1)
@@ -181,24 +177,18 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     grid = build_building(scenario, fidelity="grid")
     fields = grid_run_fields(scenario, progress=progress)
     dates = scenario.run_dates()
-    train = scenario.training_dates()
-    fit_dates = [train[i] for i in sorted(set(np.linspace(0, len(train) - 1, FIT_DAYS).round().astype(int)))]
+    fit_dates = fitting_dates(scenario)
 
     def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
         saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}.npz"
-        if saved is not None and saved.exists():
-            with np.load(saved) as d:
-                return Trajectory(**{f: d[f] for f in Trajectory.fields()})
         start = scenario.date_start_utc(date)
-        traj = record(grid, start, fields[dates.index(date)], fit_policies(), n_steps, progress=progress)
-        if saved is not None:
-            saved.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(saved, **{f: getattr(traj, f) for f in Trajectory.fields()})
-        return traj
+        return Trajectory.cached(
+            saved, lambda: record(grid, start, fields[dates.index(date)], fit_policies(), n_steps, progress=progress)
+        )
 
     params = fit(
         grid,
-        _concat([recorded(d) for d in fit_dates]),
+        Trajectory.concat([recorded(d) for d in fit_dates]),
         meta={"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"},
     )
     name = scenario.network_name()

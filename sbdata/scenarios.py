@@ -319,29 +319,31 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
         return scenario.uniform_reset_k
     if scenario.run_start is not None:
         return day_reset_fields(scenario, building, progress)[scenario.run_dates().index(scenario.start_local[:10])]
-    key = scenario.reset_key()
     if building.fidelity == "zone":
-        for base in (cache_dir() / "reset", DATA_DIR / "reset"):
-            path = base / f"{key}.npz"
-            if path.exists():
-                with np.load(path) as d:
-                    return d["nodes"]
+        nodes = _stored_nodes(scenario)
+        if nodes is not None:
+            return nodes
         field = grid_reset_field(scenario, progress=progress)
         return building.thermal.field_to_nodes(field)[0]
     return grid_reset_field(scenario, progress=progress)
 
 
+def _stored_nodes(scenario: Scenario) -> np.ndarray | None:
+    """The scenario's reset field as node temperatures, from the cache or the package's data (None: neither)."""
+    for base in (cache_dir() / "reset", DATA_DIR / "reset"):
+        path = base / f"{scenario.reset_key()}.npz"
+        if path.exists():
+            with np.load(path) as d:
+                return d["nodes"]
+    return None
+
+
 def day_reset_fields(scenario: Scenario, building: Building, progress: bool = False) -> np.ndarray:
     """The reset field of every day of the scenario's continuous run, in `run_dates()` order: (days, nodes)
     node temperatures at zone fidelity (shipped or cached), (days, H, W) grids at grid fidelity."""
-    key = scenario.reset_key()
     if building.fidelity == "zone":
-        for base in (cache_dir() / "reset", DATA_DIR / "reset"):
-            path = base / f"{key}.npz"
-            if path.exists():
-                with np.load(path) as d:
-                    return d["nodes"]
-        return building.thermal.field_to_nodes(grid_run_fields(scenario, progress))
+        nodes = _stored_nodes(scenario)
+        return nodes if nodes is not None else building.thermal.field_to_nodes(grid_run_fields(scenario, progress))
     return grid_run_fields(scenario, progress)
 
 

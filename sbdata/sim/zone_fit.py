@@ -17,6 +17,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -59,6 +60,18 @@ class Trajectory:
     @staticmethod
     def fields() -> tuple[str, ...]:
         return ("nodes_pre", "nodes_post", "heat_w", "outside_k", "rec_k", "zone_post", "cost_usd", "co2_kg")
+
+    @staticmethod
+    def cached(path: Path | None, make: Callable[[], Trajectory]) -> Trajectory:
+        """The trajectory saved at `path`, or `make()`'s, saved there (`path` None: made, not kept)."""
+        if path is not None and path.exists():
+            with np.load(path) as d:
+                return Trajectory(**{f: d[f] for f in Trajectory.fields()})
+        traj = make()
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(path, **{f: getattr(traj, f) for f in Trajectory.fields()})
+        return traj
 
 
 def record(
