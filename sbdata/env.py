@@ -33,7 +33,7 @@ INFO_KEYS = {
     "electricity_cost_usd": "true electricity cost of the step, USD",
     "gas_cost_usd": "natural-gas cost of the step, USD",
     "co2_kg": "carbon of the step (electricity + gas), kg CO2",
-    "electricity_cost_capped_usd": "electricity cost with sbsim's 160 kW reward cap (what C2 sees), USD",
+    "electricity_cost_capped_usd": "electricity cost at the rate capped at the reward's cap (what C2 sees), USD",
     "blower_power_w": "AHU fans, W",
     "ahu_thermal_power_w": "|AHU heating or cooling of the supply air|, W (counted as electricity, as sbsim does)",
     "pump_power_w": "boiler pump, W",
@@ -77,7 +77,9 @@ class EnvConfig:
 
     water_bounds_k / air_bounds_k: native range (K) that actions -1..1 map onto. reward_weights:
     (productivity, energy cost, carbon). reward_weights_unoccupied: time-adaptive weights for the
-    steps with nobody in the building (None: reward_weights at every step). observation: "sbsim" (53) or "fourier" (61).
+    steps with nobody in the building (None: reward_weights at every step). reward_max_electricity_w: the
+    electricity rate (W) at which the reward's cost and carbon terms are capped and reach 1.
+    observation: "sbsim" (53) or "fourier" (61).
     water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
     setpoint to the outdoor temperature, flagged in info["water_clipped"]).
     """
@@ -95,6 +97,7 @@ class EnvConfig:
     observation: str = "sbsim"
     reward_weights: tuple[float, float, float] | None = None
     reward_weights_unoccupied: tuple[float, float, float] | None = None
+    reward_max_electricity_w: float | None = None
     env_discount: float = ENV_DISCOUNT
     water_below_outside: str = "raise"
     occupancy_normalization: float = 125.0
@@ -111,6 +114,7 @@ class EnvConfig:
             ("physics", "physics"),
             ("water_bounds_k", "water_bounds_k"),
             ("air_bounds_k", "air_bounds_k"),
+            ("reward_max_electricity_w", "reward_max_electricity_w"),
         ):
             value = getattr(self, key)
             if value is not None:
@@ -121,6 +125,9 @@ class EnvConfig:
         ):
             raise ScenarioError(f"plan_scale must be a positive finite number, got {scale!r}")
         sc = get_scenario(self.scenario, **changes)
+        cap = sc.reward_max_electricity_w
+        if isinstance(cap, bool) or not isinstance(cap, int | float) or not (np.isfinite(cap) and cap > 0):
+            raise ScenarioError(f"reward_max_electricity_w must be a positive number of watts, got {cap!r}")
         if isinstance(sc.days, bool) or not isinstance(sc.days, int) or sc.days < 1:
             raise ScenarioError(f"days must be a whole number >= 1, got {sc.days!r}")
         for name, (lo, hi), (min_k, max_k) in (

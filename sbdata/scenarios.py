@@ -23,6 +23,7 @@ import numpy as np
 
 from sbdata.jsonfiles import write_json
 from sbdata.sim.clock import parse_time, utc_offset_hours
+from sbdata.sim.config import RewardConfig
 from sbdata.sim.physics import Physics
 from sbdata.sim.plan_generator import SB1Layout, generate_sb1_plan
 from sbdata.sim.simulator import Building, make_building
@@ -70,6 +71,7 @@ class Scenario:
     water_bounds_k: tuple[float, float] = (310.0, 355.0)
     air_bounds_k: tuple[float, float] = (285.0, 300.0)
     evaluation_seed: int = 17321  # sbsim's occupancy seed: the evaluation day's occupants
+    reward_max_electricity_w: float = 160_000.0  # the reward's C2/C3 cap and scale (sbsim's 160 kW)
 
     @property
     def start_utc(self) -> float:
@@ -159,6 +161,12 @@ class Scenario:
         return stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
 
 
+# The reward's electricity cap in every scenario but sb1-summer. Running itself, the building draws up to
+# 284 kW (constant 310 K water, 300 K air, sb1-winter-days; docs/calibration.md), so sbsim's 160 kW, which
+# sb1-summer never reaches (92 kW), would saturate C2 and C3 for 8-65% of the steps and hide most of a
+# policy's cost from the reward.
+REWARD_CAP_W = 300_000.0
+
 SCENARIOS: dict[str, Scenario] = {
     "sb1-summer": Scenario(
         name="sb1-summer",
@@ -171,12 +179,14 @@ SCENARIOS: dict[str, Scenario] = {
         description="SB1 winter weekday: 2023-01-12 US/Pacific, outdoor 0-10 °C (sbsim's 273-283 K sinusoid)",
         start_local="2023-01-12T00:00",
         sinusoid_k=(273.15, 283.15),
+        reward_max_electricity_w=REWARD_CAP_W,
     ),
     "sb1-shoulder": Scenario(
         name="sb1-shoulder",
         description="SB1 spring weekday: 2023-04-13 US/Pacific, outdoor 8-16 °C",
         start_local="2023-04-13T00:00",
         sinusoid_k=(281.15, 289.15),
+        reward_max_electricity_w=REWARD_CAP_W,
     ),
 }
 
@@ -184,7 +194,14 @@ SCENARIOS: dict[str, Scenario] = {
 def _family(climate: str, low_high: tuple[float, float], first: str, seed: int, words: str) -> dict[str, Scenario]:
     """A climate's day-sampling scenario (28 days from `first`, every 4th held out) and the held-out week
     after it, both on one continuous 35-day run under daily weather."""
-    run = dict(sinusoid_k=low_high, weather_model="daily", weather_seed=seed, run_start=first, run_days=35)
+    run = dict(
+        sinusoid_k=low_high,
+        weather_model="daily",
+        weather_seed=seed,
+        run_start=first,
+        run_days=35,
+        reward_max_electricity_w=REWARD_CAP_W,
+    )
     week = (date.fromisoformat(first) + timedelta(days=28)).isoformat()
     return {
         f"sb1-{climate}-days": Scenario(
@@ -305,7 +322,10 @@ def build(
                 f"(it writes to {cache_dir() / 'zone'}), or use fidelity='grid'"
             )
         params = _load_zone_params(str(path))
-    return make_building(_plan(scenario), scenario.weather(), physics, fidelity=fidelity, zone_params=params)
+    reward = RewardConfig(max_electricity_rate_w=scenario.reward_max_electricity_w)
+    return make_building(
+        _plan(scenario), scenario.weather(), physics, fidelity=fidelity, zone_params=params, reward=reward
+    )
 
 
 def reset_field(scenario: Scenario, building: Building, progress: bool = False) -> float | np.ndarray:

@@ -333,3 +333,31 @@ def test_datasets_md_is_in_step_with_the_catalogue(monkeypatch):
     )
     for recipe in sd.catalogue():
         assert recipe.id in (root / "DATASETS.md").read_text()
+
+
+def test_every_shipped_recipe_still_makes_what_its_lock_recorded(monkeypatch):
+    """Each recipe of the repository resolves to the scenario settings and zone network its lock was
+    generated with (a setting added later may be missing from an older lock only at its default), so
+    every locked dataset can still be regenerated bit for bit: a scenario change must pin old versions.
+    The v1 datasets of sbdata 0.1 are verified, not regenerated (DATASETS.md, "Versions"), and skipped."""
+    from dataclasses import MISSING, fields
+
+    from sbdata.datasets.locks import simulator_settings
+    from sbdata.scenarios import Scenario
+
+    monkeypatch.delenv("SBDATA_CATALOGUE", raising=False)
+    defaults = {f.name: f.default for f in fields(Scenario) if f.default is not MISSING}
+    checked = 0
+    for recipe in sd.catalogue():
+        lock = read_lock(recipe)
+        if lock["versions"]["sbdata"].startswith("0.1."):
+            continue
+        locked, checked = lock["simulator"], checked + 1
+        now = json.loads(json.dumps(simulator_settings(recipe)))  # tuples as lists, like the lock's JSON
+        for key, value in now["scenario"].items():
+            if key == "description":
+                continue
+            default = json.loads(json.dumps(defaults.get(key)))
+            assert locked["scenario"].get(key, default) == value, f"{recipe.id}: scenario setting {key} changed"
+        assert locked["zone_params_sha256"] == now["zone_params_sha256"], f"{recipe.id}: another zone network"
+    assert checked >= 40

@@ -111,6 +111,26 @@ def test_time_adaptive_reward_weights_apply_only_when_nobody_is_in(tiny_env):
         SB1Env(reward_weights_unoccupied=(0.0, -1.0, 0.3), **tiny_env)
 
 
+def test_the_reward_cap_sets_the_cost_term_and_leaves_true_costs(tiny_env):
+    """C2 = (p_e min(P, cap) + p_g min(G, 400 kW)) / (p_e cap + p_g 400 kW) for the env's cap, above and
+    below the building's draw; the true costs do not depend on it."""
+    dt, gas_cap = 300.0, 400_000.0
+    steps = {}
+    for cap in (200_000.0, 1_000.0):
+        env = SB1Env(reward_max_electricity_w=cap, **tiny_env)
+        env.reset(seed=3)
+        steps[cap] = [env.step(MIN)[-1] for _ in range(24)]
+        for info in steps[cap]:
+            p, g = float(info["electricity_rate_w"]), float(info["boiler_gas_w"])
+            assert g > 0
+            pe, pg = float(info["electricity_cost_usd"]) / (p * dt), float(info["gas_cost_usd"]) / (g * dt)
+            want = (pe * min(p, cap) + pg * min(g, gas_cap)) / (pe * cap + pg * gas_cap)
+            assert float(info["C2"]) == pytest.approx(want, rel=1e-9)
+            assert float(info["electricity_cost_capped_usd"]) == pytest.approx(pe * min(p, cap) * dt, rel=1e-9)
+    for a, b in zip(steps[200_000.0], steps[1_000.0], strict=True):
+        assert a["electricity_rate_w"] > 1_000.0 and a["electricity_cost_usd"] == b["electricity_cost_usd"]
+
+
 def test_unseeded_resets_follow_the_first_seed(tiny_env):
     env = SB1Env(**tiny_env)
     env.reset(seed=11)
@@ -187,6 +207,8 @@ def test_bad_vector_actions_are_named(tiny_env):
         ({"fidelity": "voxel"}, "unknown fidelity"),
         ({"days": 0}, "days must be"),
         ({"water_below_outside": "ignore"}, "'raise' or 'clip'"),
+        ({"reward_max_electricity_w": 0.0}, "reward_max_electricity_w must be a positive number of watts"),
+        ({"reward_max_electricity_w": "160 kW"}, "reward_max_electricity_w must be a positive number of watts"),
     ],
 )
 def test_bad_keywords_are_named(tiny_env, kwargs, message):
@@ -214,3 +236,22 @@ def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
     monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))
     with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer --uncalibrated"):
         SB1Env(plan_scale=0.2, calibrated=False)
+
+
+@pytest.mark.parametrize("name", ["sb1-summer", "sb1-winter", "sb1-shoulder", "sb1-winter-days", "sb1-shoulder-days"])
+def test_shipped_scenarios_reward_caps_are_above_what_the_building_draws(name):
+    """The most-drawing constant action (coolest water, warmest supply air: docs/calibration.md) stays
+    under the scenario's reward cap on its days, so the reward's cost term sees every watt."""
+    from sbdata.scenarios import get_scenario
+
+    sc = get_scenario(name)
+    dates = sc.sampled_dates() or None
+    n = len(dates) if dates else 1
+    env = SB1VectorEnv(num_envs=n, scenario=name)
+    env.reset(seed=[17321] * n, options=None if dates is None else {"dates": dates})
+    most = 0.0
+    for _ in range(env.core.n_steps):
+        info = env.step(np.tile([-1.0, 1.0], (n, 1)))[-1]
+        most = max(most, float(info["electricity_rate_w"].max()))
+    assert 0.5 * sc.reward_max_electricity_w < most < sc.reward_max_electricity_w or name == "sb1-summer"
+    assert most < sc.reward_max_electricity_w

@@ -46,9 +46,8 @@ def render_catalogue() -> str:
         lines += [
             "",
             "Superseded (still loadable and verifiable when installed or downloaded; `generate` checks a regenerated "
-            'copy against its lock, which v2 passes (`reset = "conditioned"` in its recipe) and v1 does not): '
-            + ", ".join(f"`{r.id}` (by `{r.superseded_by}`)" for r in old)
-            + ".",
+            "copy against its lock, which every version after sbdata 0.1's v1 passes, its recipe pinning the "
+            "settings that changed since): " + ", ".join(f"`{r.id}` (by `{r.superseded_by}`)" for r in old) + ".",
         ]
     return "\n".join(lines)
 

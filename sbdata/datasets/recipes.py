@@ -46,6 +46,7 @@ ENV_KEYS = {
     "plan_scale",
     "observation",
     "reward_weights",
+    "reward_max_electricity_w",
     "water_bounds_k",
     "air_bounds_k",
 }
