@@ -1,8 +1,13 @@
 """Trainer speed on one torch thread: gradient updates per second per algorithm, and the share of an
 online SAC iteration spent outside updates (collection, evaluation, logging).
 
-    python bench/train_speed.py                 # needs sbdata/sb1-summer/schedule-v1 and random-v1 installed
+    python bench/train_speed.py                 # generates sbdata/sb1-summer's schedule and random datasets if missing
     python bench/train_speed.py --updates 500
+    python bench/train_speed.py --only-sac      # SAC in float32 and under bf16 autocast, side by side
+
+bf16: every update under `torch.autocast("cpu", torch.bfloat16)` (matmuls in bfloat16 on CPUs with
+AVX-512 BF16 / AMX, weights and optimiser state in float32). The trainers do not use it: a speed-up
+counts only once converged costs are shown not to move (issue 14).
 
 Batches of 256 from a 50,000-transition buffer (schedule + random), 256x256 networks, as the trainers use.
 """
@@ -16,13 +21,18 @@ import tempfile
 import time
 from pathlib import Path
 
-from sbdata.train.common import quiet_d3rlpy, set_threads
+from sbdata.d3rlpy_support import import_d3rlpy
+from sbdata.train.common import set_threads
 from sbdata.train.offline import OfflineTrainConfig, build_algo, dataset_buffer
 from sbdata.train.online import SACTrainConfig, train_sac
 
 
-def updates_per_second(algorithm: str, buffer, n: int) -> float:
-    import d3rlpy
+def updates_per_second(algorithm: str, buffer, n: int, bf16: bool = False) -> float:
+    import contextlib
+
+    import torch
+
+    d3rlpy = import_d3rlpy()
     from d3rlpy.algos.utility import build_scalers_with_transition_picker
     from d3rlpy.models.encoders import VectorEncoderFactory
 
@@ -33,26 +43,34 @@ def updates_per_second(algorithm: str, buffer, n: int) -> float:
         algo = build_algo(OfflineTrainConfig(algorithm=algorithm))
         build_scalers_with_transition_picker(algo, buffer)
     algo.build_with_dataset(buffer)
-    for _ in range(10):
-        algo.update(buffer.sample_transition_batch(256))
-    t = time.perf_counter()
-    for _ in range(n):
-        algo.update(buffer.sample_transition_batch(256))
-    return n / (time.perf_counter() - t)
+    cast = torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
+    with cast:
+        for _ in range(10):
+            algo.update(buffer.sample_transition_batch(256))
+        t = time.perf_counter()
+        for _ in range(n):
+            algo.update(buffer.sample_transition_batch(256))
+        return n / (time.perf_counter() - t)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--iterations", type=int, default=5, help="SAC iterations for the time split")
+    parser.add_argument("--only-sac", action="store_true", help="only SAC's updates/s, float32 against bf16")
     args = parser.parse_args()
-    quiet_d3rlpy()
+    import_d3rlpy()
     set_threads(1)
     buffer, _ = dataset_buffer(OfflineTrainConfig(dataset="schedule:0.5,random:0.5", total_transitions=50_000))
     print(f"machine: {platform.processor() or platform.machine()}; torch threads 1; batch 256; 256x256 networks")
     print("| algorithm | updates/s (sampling included) |")
     print("|---|---|")
-    for algorithm in ("sac", "cql", "iql", "td3bc", "bc"):
+    fp32, bf16 = updates_per_second("sac", buffer, args.updates), updates_per_second("sac", buffer, args.updates, True)
+    print(f"| sac | {fp32:.1f} |")
+    print(f"| sac, bf16 autocast | {bf16:.1f} ({bf16 / fp32:.2f}x) |")
+    if args.only_sac:
+        return
+    for algorithm in ("cql", "iql", "td3bc", "bc"):
         n = args.updates if algorithm != "cql" else max(args.updates // 5, 20)
         print(f"| {algorithm} | {updates_per_second(algorithm, buffer, n):.1f} |")
     with tempfile.TemporaryDirectory() as run:
