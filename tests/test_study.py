@@ -145,6 +145,17 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     with pytest.raises(StudySpecError, match="from another spec"):
         run_study(other, out, progress=False)
 
+    marker = json.loads((out / "study.json").read_text())
+    assert list(marker["environments"]) == ['sb1-summer {"calibrated": false, "plan_scale": 0.15}']
+    marker["environments"] = {k: "0" * 12 for k in marker["environments"]}  # as if the scenario had changed
+    (out / "study.json").write_text(json.dumps(marker))
+    with pytest.raises(StudySpecError, match="made on other settings or zone networks of sb1-summer"):
+        run_study(spec, out, progress=False)
+    del marker["environments"]  # a directory of an sbdata that recorded none is trusted and gains them
+    (out / "study.json").write_text(json.dumps(marker))
+    assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
+    assert "environments" in json.loads((out / "study.json").read_text())
+
     bad = json.loads(records[0].read_text())
     del bad["summary"]["converged"]["total_cost_usd"]
     (out / "records" / "broken.json").write_text(json.dumps(bad))

@@ -134,6 +134,16 @@ def test_run_directory_of_another_config_is_refused(tiny_datasets, tmp_path):
     train_sac(sac_config(iterations=1), tmp_path / "r")
     with pytest.raises(TrainingError, match="another config .*buffer"):
         train_sac(sac_config(iterations=1, buffer="schedule:100"), tmp_path / "r")
+    # The same trainer config in a scenario that changed since (here: its reward cap) is another run too.
+    saved = tmp_path / "r" / "config.json"
+    config = json.loads(saved.read_text())
+    saved.write_text(json.dumps({**config, "environment": "0" * 12}))
+    with pytest.raises(TrainingError, match=r"another config \(differs in \['environment'\]\)"):
+        train_sac(sac_config(iterations=1), tmp_path / "r")
+    # A directory from before runs recorded their environment is trusted, and gains it.
+    saved.write_text(json.dumps({k: v for k, v in config.items() if k != "environment"}))
+    train_sac(sac_config(iterations=1), tmp_path / "r")
+    assert json.loads(saved.read_text())["environment"] == config["environment"]
 
 
 @pytest.mark.parametrize(

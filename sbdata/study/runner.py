@@ -108,24 +108,50 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
         conn.close()
 
 
+def environments(spec: StudySpec) -> dict[str, str]:
+    """A digest of every scenario the runs train in, with their env settings: all the scenario's settings
+    (the reward's included) and its zone network's bytes, keyed by scenario (and env, where a run sets one)."""
+    import json
+
+    from sbdata.env import make_config
+    from sbdata.train.common import environment_digest
+
+    out = {}
+    for run in spec.runs():
+        cfg = run.train_config()
+        key = cfg.scenario if not cfg.env else f"{cfg.scenario} {json.dumps(cfg.env, sort_keys=True)}"
+        if key not in out:
+            out[key] = environment_digest(make_config(scenario=cfg.scenario, **cfg.env))
+    return out
+
+
 def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
-    """Check the spec and the results directory (refusing one made by another spec), then set it up."""
+    """Check the spec and the results directory (refusing one made by another spec, or on scenarios that
+    have changed since: their records would mix with new ones), then set it up."""
     spec = read_spec(spec_path)
     out = Path(out_dir)
     marker = out / "study.json"
-    if marker.exists():
-        old = read_json(marker, "study marker")
+    envs = environments(spec)
+    old = read_json(marker, "study marker") if marker.exists() else None
+    if old is not None:
         if old.get("spec_sha256") != spec.sha256:
             raise StudySpecError(
                 f"results directory {out} holds study {old.get('name')!r} from another spec "
                 f"(sha256 {str(old.get('spec_sha256', '?'))[:12]}…); use a new directory"
             )
+        changed = sorted(k for k, v in old.get("environments", envs).items() if envs.get(k) != v)
+        if changed:
+            raise StudySpecError(
+                f"results directory {out} was made on other settings or zone networks of {', '.join(changed)} "
+                "than this sbdata's: its runs would mix with new ones; use a new directory"
+            )
     ensure_datasets(spec, progress=progress)
     warm_up(spec, progress=progress)
-    if not marker.exists():
+    if old is None:
         (out / "records").mkdir(parents=True, exist_ok=True)
         (out / "spec.toml").write_bytes(Path(spec_path).read_bytes())
-        write_json(marker, {"name": spec.name, "spec_sha256": spec.sha256}, sort_keys=False)
+    if old is None or "environments" not in old:  # directories made before environments were recorded gain them
+        write_json(marker, {"name": spec.name, "spec_sha256": spec.sha256, "environments": envs}, sort_keys=False)
     (out / "records").mkdir(parents=True, exist_ok=True)
     return spec, out
 

@@ -47,6 +47,14 @@ def set_threads(n: int) -> None:
     torch.set_num_threads(n)
 
 
+def environment_digest(config: EnvConfig) -> str:
+    """Names the environment a run trains in: every scenario setting after the config's overrides (the
+    reward's included, the description not) and the zone network's bytes."""
+    from sbdata.floor_search import scenario_digest
+
+    return scenario_digest(config, ignore=("description",))
+
+
 def eval_config(scenario: str, env: dict) -> EnvConfig:
     return make_config(scenario=scenario, **env)
 
@@ -98,7 +106,9 @@ class RunDir:
     """A run directory: config.json, reference.json, metrics.jsonl, checkpoint/, final.d3, summary.json.
 
     A directory holding another config is refused, unless nothing of that run was trained yet
-    (no checkpoint, no metric line past iteration 0): then the new config replaces it.
+    (no checkpoint, no metric line past iteration 0): then the new config replaces it. The config's
+    "environment" (`environment_digest`) refuses a run whose scenario changed since; a directory written
+    before runs recorded one is trusted and gains it.
     """
 
     def __init__(self, path: str | Path, config: dict) -> None:
@@ -107,6 +117,9 @@ class RunDir:
         saved = self.path / "config.json"
         if saved.exists():
             old = read_json(saved, "run config")
+            if "environment" not in old and "environment" in self.config:
+                old = {**old, "environment": self.config["environment"]}
+                write_json(saved, old)
             if old != self.config:
                 if self.started():
                     diff = sorted(k for k in set(old) | set(self.config) if old.get(k) != self.config.get(k))

@@ -26,6 +26,7 @@ from sbdata.train.common import (
     converged,
     convergence,
     effective_gamma,
+    environment_digest,
     eval_config,
     eval_record,
     evaluate_actor,
@@ -122,7 +123,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
-    run = RunDir(run_dir, {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma})
+    config = {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
+    run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
     run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})

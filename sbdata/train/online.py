@@ -34,6 +34,7 @@ from sbdata.train.common import (
     converged,
     convergence,
     effective_gamma,
+    environment_digest,
     eval_config,
     eval_record,
     evaluate_actor,
@@ -275,8 +276,13 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     """
     d3rlpy = import_d3rlpy()
     set_threads(cfg.torch_threads)
-    config = {"algorithm": "sac", **asdict_json(cfg), "effective_gamma": cfg.effective_gamma}
     env_cfg = eval_config(cfg.scenario, cfg.env)
+    config = {
+        "algorithm": "sac",
+        **asdict_json(cfg),
+        "effective_gamma": cfg.effective_gamma,
+        "environment": environment_digest(env_cfg),
+    }
     scenario = env_cfg.resolve()
     env = SB1Env(scenario=cfg.scenario, **cfg.env)
     d3rlpy.seed(cfg.seed)
