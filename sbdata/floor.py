@@ -118,7 +118,8 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
         "searched": None if floors is None else {k: floors[k] for k in ("unconstrained", "constrained") if k in floors},
         "beats_the_floor": beaten,
         "rows": rows,
-        "note": "costs are true costs; sbsim's 160 kW cap applies only inside the reward's C2 term "
+        "note": "costs are true costs; the reward's electricity cap (reward_max_electricity_w: "
+        f"{scenario.reward_max_electricity_w / 1e3:g} kW here) applies only inside its C2 and C3 terms "
         "(electricity_cost_capped_usd)",
     }
 

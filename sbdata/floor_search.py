@@ -223,6 +223,19 @@ def floor_path(config: EnvConfig, base=None):
     return None
 
 
+REWARD_KEYS = ("episode_return", "electricity_cost_capped_usd")  # what the reward's settings change in a day
+
+
+def without_reward(found):
+    """A floor result without the reward's figures: a floor is a cost under a comfort limit, its file is
+    found whatever the reward's cap or weights (`NOT_DIGESTED`), so it must not hold returns."""
+    if isinstance(found, dict):
+        return {k: without_reward(v) for k, v in found.items() if k not in REWARD_KEYS}
+    if isinstance(found, list):
+        return [without_reward(v) for v in found]
+    return found
+
+
 def load_floors(config: EnvConfig) -> dict | None:
     """The searched floors of `config`'s building and day, or None when none was searched for it."""
     from sbdata.jsonfiles import read_json
@@ -278,7 +291,7 @@ def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings 
         result["dates"][date] = {"schedule": schedule.to_dict(), "constrained": found}
     path = floor_path(config, out_base)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path, result)
+    write_json(path, without_reward(result))
     return result
 
 
@@ -306,5 +319,5 @@ def run_floor_search(config: EnvConfig, out_base, settings: SearchSettings = Sea
             result[kind]["grid"] = confirm_on_grid(config, result[kind])
     path = floor_path(config, out_base)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path, result)
+    write_json(path, without_reward(result))
     return result

@@ -85,6 +85,9 @@ def test_floor_search_is_no_worse_than_its_starts_and_becomes_the_floor(private_
     assert constrained["comfort_limit_pct"] == pytest.approx(result["schedule"]["comfort_violation_pct"])
     assert constrained["feasible"] and constrained["day"]["comfort_violation_pct"] <= constrained["comfort_limit_pct"]
     assert result["unconstrained"]["day"]["total_cost_usd"] <= constrained["day"]["total_cost_usd"] + 1e-9
+    stored = load_floors(config)
+    assert stored["constrained"]["day"]["total_cost_usd"] == constrained["day"]["total_cost_usd"]
+    assert "episode_return" not in json.dumps(stored), "the file holds costs, which no reward setting changes"
     # the searched floor is now what `sbdata floor`, the references and the "floor" policy use
     floor = measure_floor(config)
     rows = {r["row"]: r for r in floor["rows"]}
@@ -144,8 +147,11 @@ def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monke
     config = EnvConfig(scenario=name)
     path = floor_path(config)
     assert path is not None and path.parent == DATA_DIR / "floor", f"no searched floor ships for {name}"
-    assert json.loads(path.read_text())["digest"] == scenario_digest(config)
+    text = path.read_text()
+    assert json.loads(text)["digest"] == scenario_digest(config)
+    assert "episode_return" not in text and "capped" not in text, "a floor file holds no reward figures"
     digest = scenario_digest(config)
+    assert scenario_digest(EnvConfig(scenario=name, reward_max_electricity_w=1e5)) == digest
     assert scenario_digest(EnvConfig(scenario=name, physics=config.resolve().physics)) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(description="reworded"))
     assert scenario_digest(config) == digest
