@@ -1,22 +1,26 @@
 """sbdata: a fast, batched re-implementation of Google sbsim's SB1 building for HVAC RL.
 
 Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summer` scenario),
-`sbdata/SB1Winter-v0` (`sb1-winter`) and `sbdata/SB1Shoulder-v0` (`sb1-shoulder`); all take the
-keywords of `sbdata.env.EnvConfig`.
+`sbdata/SB1Winter-v1` (`sb1-winter`) and `sbdata/SB1Shoulder-v1` (`sb1-shoulder`); all take the
+keywords of `sbdata.env.EnvConfig`. `sbdata/SB1Winter-v0` and `sbdata/SB1Shoulder-v0` are those
+scenarios with sbsim's 160 kW reward cap, which their building exceeds (docs/calibration.md).
 """
 
 import gymnasium as _gym
 
 __version__ = "0.2.0"
 
-for _id, _scenario in (
-    ("sbdata/SB1-v0", "sb1-summer"),
-    ("sbdata/SB1Winter-v0", "sb1-winter"),
-    ("sbdata/SB1Shoulder-v0", "sb1-shoulder"),
+_SBSIM_CAP = {"reward_max_electricity_w": 160_000.0}
+for _id, _scenario, _extra in (
+    ("sbdata/SB1-v0", "sb1-summer", {}),
+    ("sbdata/SB1Winter-v0", "sb1-winter", _SBSIM_CAP),
+    ("sbdata/SB1Winter-v1", "sb1-winter", {}),
+    ("sbdata/SB1Shoulder-v0", "sb1-shoulder", _SBSIM_CAP),
+    ("sbdata/SB1Shoulder-v1", "sb1-shoulder", {}),
 ):
     _gym.register(
         id=_id,
         entry_point="sbdata.env:SB1Env",
         vector_entry_point="sbdata.env:SB1VectorEnv",
-        kwargs={"scenario": _scenario},
+        kwargs={"scenario": _scenario, **_extra},
     )

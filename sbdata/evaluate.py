@@ -38,7 +38,7 @@ class DayTotals:
     ahu_thermal_kwh: float
     pump_kwh: float
     gas_kwh: float
-    electricity_cost_capped_usd: float  # with sbsim's 160 kW cap: what the reward's C2 term sees
+    electricity_cost_capped_usd: float  # at the reward's cap (reward_max_electricity_w): what its C2 term sees
     steps: int
     seed: int
     date: str | None = None  # the episode's start date, for a day-sampling scenario

@@ -26,8 +26,10 @@ from sbdata.evaluate import run_episodes
 from sbdata.intervals import interval
 from sbdata.references import evaluation_dates, reference_days, scored, training_dates
 from sbdata.scenarios import held_out_seeds
+from sbdata.train.common import environment_digest
 
 HELD_OUT = 10
+ADDED_LATER = ("reward_max_electricity_w",)  # EnvConfig fields newer than the first evaluation records
 SCHEMA = Path(__file__).resolve().parents[1] / "eval" / "record.schema.json"
 
 
@@ -71,7 +73,8 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
         reference = {k: mean_day_dicts([r[k] for r in references[:n]]) for k in ("floor", "schedule", "random")}
         reference["floor_policy"] = references[0]["floor_policy"]
         evaluation_day = {**scored(mean_day_dicts(held), reference), "dates": held_dates}
-    env = {k: v for k, v in asdict(config).items() if k != "scenario"}
+    # an EnvConfig field added later is left out at its default, so evaluation ids stay what they were
+    env = {k: v for k, v in asdict(config).items() if k != "scenario" and not (k in ADDED_LATER and v is None)}
     identity = json.dumps([agent.spec, agent.sha256, scenario.name, env, n_held_out], sort_keys=True, default=str)
     record = {
         "kind": "evaluation",
@@ -86,6 +89,7 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
             "budget": {},
         },
         "status": "ok",
+        "environment": environment_digest(config),
         "policy": {"spec": agent.spec, "kind": agent.kind, "path": agent.path, "sha256": agent.sha256},
         "summary": {
             "converged": {"last_k": 1, **evaluation_day},  # the evaluation day: an evaluated agent has no curve

@@ -186,13 +186,12 @@ def search_floor(
 NOT_DIGESTED = ("description", "reward_max_electricity_w")  # scenario settings no floor depends on
 
 
-def scenario_digest(config: EnvConfig, ignore: tuple[str, ...] = NOT_DIGESTED) -> str:
+def scenario_digest(config: EnvConfig) -> str:
     """Names what a floor was searched on: the scenario's settings that differ from `Scenario`'s defaults
     (after the config's overrides) and the zone network's bytes. A setting added later with a default, a
     reworded description, the reward's scale (a floor is a cost under a comfort limit, not a return) or an
     override equal to the scenario's own value leaves the digest (and so the floors found by it) as it was;
-    refitting the network changes it, and the floors must be searched again. `ignore`: the settings left out
-    (a study's results directory keeps all but the description)."""
+    refitting the network changes it, and the floors must be searched again."""
     import hashlib
     import json
 
@@ -203,7 +202,7 @@ def scenario_digest(config: EnvConfig, ignore: tuple[str, ...] = NOT_DIGESTED) -
     for f in fields(sc):
         default = f.default if f.default_factory is MISSING else f.default_factory()
         value = getattr(sc, f.name)
-        if f.name not in ignore and (default is MISSING or value != default):
+        if f.name not in NOT_DIGESTED and (default is MISSING or value != default):
             settings[f.name] = value
     params = zone_params_path(sc)
     text = json.dumps([settings, params.read_bytes().hex() if params else None], sort_keys=True, default=str)
@@ -241,7 +240,7 @@ def load_floors(config: EnvConfig) -> dict | None:
     from sbdata.jsonfiles import read_json
 
     path = floor_path(config)
-    return None if path is None else read_json(path, "searched floor")
+    return None if path is None else without_reward(read_json(path, "searched floor"))  # older files held returns
 
 
 def confirm_on_grid(config: EnvConfig, found: dict, date: str | None = None) -> dict:

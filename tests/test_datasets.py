@@ -361,3 +361,11 @@ def test_every_shipped_recipe_still_makes_what_its_lock_recorded(monkeypatch):
             assert locked["scenario"].get(key, default) == value, f"{recipe.id}: scenario setting {key} changed"
         assert locked["zone_params_sha256"] == now["zone_params_sha256"], f"{recipe.id}: another zone network"
     assert checked >= 40
+
+
+def test_every_lock_names_its_recipe_file(monkeypatch):
+    """A lock records the sha256 of the recipe file it was made from; an edited recipe needs
+    `sbdata datasets generate ID --force --update-lock` (which also checks what it makes)."""
+    monkeypatch.delenv("SBDATA_CATALOGUE", raising=False)
+    stale = [r.id for r in sd.catalogue() if read_lock(r)["recipe_sha256"] != r.sha256()]
+    assert stale == []

@@ -33,8 +33,12 @@ def test_check_env_passes(tiny_env, fidelity):
 
 
 def test_registered_ids_and_spaces(tiny_env):
-    env = gym.make("sbdata/SB1Winter-v0", **tiny_env)
+    env = gym.make("sbdata/SB1Winter-v1", **tiny_env)
     assert env.unwrapped.scenario.name == "sb1-winter"
+    assert env.unwrapped.scenario.reward_max_electricity_w == 300_000.0
+    for old in ("sbdata/SB1Winter-v0", "sbdata/SB1Shoulder-v0"):  # the ids of sbsim's 160 kW reward cap
+        assert gym.make(old, **tiny_env).unwrapped.scenario.reward_max_electricity_w == 160_000.0
+    assert gym.make("sbdata/SB1Shoulder-v1", **tiny_env).unwrapped.scenario.name == "sb1-shoulder"
     assert env.observation_space.shape == (53,) and env.observation_space.dtype == np.float32
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
     assert np.all(np.isfinite(env.observation_space.low)) and np.all(np.isfinite(env.observation_space.high))

@@ -126,7 +126,23 @@ def test_methods_narrow_scenarios_and_override_the_budget(tmp_path, real_catalog
     assert all(r.budget["iterations"] == 2 for r in runs)
 
 
-@pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix"])
+def test_short_names_resolve_to_the_newest_version_of_the_runs_env(real_catalogue):
+    """`schedule` in a mix is the newest version recorded in the run's env, and a version of another env
+    (another reward cap, another reset field) is refused by name."""
+    from sbdata.env import make_config
+    from sbdata.train.buffers import BufferSpecError, Source, check_sources, resolve_source
+
+    cap = {"reward_max_electricity_w": 160_000.0}
+    assert resolve_source("schedule", "sb1-winter") == "sbdata/sb1-winter/schedule-v4"
+    assert resolve_source("schedule", "sb1-winter", cap) == "sbdata/sb1-winter/schedule-v3"
+    assert resolve_source("schedule", "sb1-winter", {**cap, "reset": "conditioned"}) == "sbdata/sb1-winter/schedule-v2"
+    assert resolve_source("schedule", "sb1-winter", {"reset": "conditioned"}) == "sbdata/sb1-winter/schedule-v4"
+    for old, differs in (("v3", "reward_max_electricity_w"), ("v1", "reset")):
+        with pytest.raises(BufferSpecError, match=f"recorded in another env .*{differs}"):
+            check_sources([Source(f"sbdata/sb1-winter/schedule-{old}", 288)], make_config(scenario="sb1-winter"))
+
+
+@pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix", "default", "converged"])
 def test_shipped_specs_parse(name, real_catalogue):
     spec = read_spec(EVAL / f"{name}.toml")
     assert spec.runs() and len(spec.seeds) >= 2
@@ -151,10 +167,26 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     (out / "study.json").write_text(json.dumps(marker))
     with pytest.raises(StudySpecError, match="made on other settings or zone networks of sb1-summer"):
         run_study(spec, out, progress=False)
-    del marker["environments"]  # a directory of an sbdata that recorded none is trusted and gains them
+    del marker["environments"]  # a directory of an sbdata that recorded none is checked by its references
     (out / "study.json").write_text(json.dumps(marker))
+    reference = next((out / "runs").glob("*/reference.json"))
+    good = json.loads(reference.read_text())
+    reference.write_text(json.dumps({**good, "floor": {**good["floor"], "episode_return": -1.0}}))
+    with pytest.raises(StudySpecError, match="made in another environment of sb1-summer"):
+        run_study(spec, out, progress=False)
+    reference.write_text(json.dumps(good))  # ... and gains them when they are what this sbdata measures
     assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
     assert "environments" in json.loads((out / "study.json").read_text())
+    # A record of the same scenario made in another environment is not merged with the others.
+    stale = json.loads(records[0].read_text())
+    stale["run"]["run_id"] = "stale-run"
+    stale["environment"] = "0" * 12
+    (out / "records" / "stale-run.json").write_text(json.dumps(stale))
+    assert any(
+        r.startswith("stale-run: made in another environment of sb1-summer")
+        for r in report(out, tmp_path / "b0")["rejected"]
+    )
+    (out / "records" / "stale-run.json").unlink()
 
     bad = json.loads(records[0].read_text())
     del bad["summary"]["converged"]["total_cost_usd"]

@@ -140,8 +140,17 @@ def test_run_directory_of_another_config_is_refused(tiny_datasets, tmp_path):
     saved.write_text(json.dumps({**config, "environment": "0" * 12}))
     with pytest.raises(TrainingError, match=r"another config \(differs in \['environment'\]\)"):
         train_sac(sac_config(iterations=1), tmp_path / "r")
-    # A directory from before runs recorded their environment is trusted, and gains it.
-    saved.write_text(json.dumps({k: v for k, v in config.items() if k != "environment"}))
+    # A directory from before runs recorded their environment is checked by its stored references...
+    legacy = {k: v for k, v in config.items() if k != "environment"}
+    reference = tmp_path / "r" / "reference.json"
+    good = json.loads(reference.read_text())
+    reference.write_text(json.dumps({**good, "floor": {**good["floor"], "episode_return": -1.0}}))
+    saved.write_text(json.dumps(legacy))
+    with pytest.raises(TrainingError, match="was made in another environment than this one: its floor returned -1"):
+        train_sac(sac_config(iterations=1), tmp_path / "r")
+    assert "environment" not in json.loads(saved.read_text()), "a refused directory is left as it was"
+    # ...and gains it when they are what this env measures.
+    reference.write_text(json.dumps(good))
     train_sac(sac_config(iterations=1), tmp_path / "r")
     assert json.loads(saved.read_text())["environment"] == config["environment"]
 

@@ -62,6 +62,49 @@ def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], lis
             continue
         seen[run_id] = path
         good.append(record)
+    return one_environment(good, rejected)
+
+
+def current_environment(record: dict) -> str | None:
+    """The digest of the environment this sbdata gives the record's run (None if it cannot be rebuilt)."""
+    from sbdata.env import make_config
+    from sbdata.study.spec import RunSpec
+    from sbdata.train.common import environment_digest
+
+    run = record["run"]
+    try:
+        if record.get("kind") == "evaluation":
+            env = run["env"]
+        else:
+            env = RunSpec(**{k: v for k, v in run.items() if k != "run_id"}).train_config().env
+        return environment_digest(make_config(scenario=run["scenario"], **env))
+    except (TypeError, ValueError):
+        return None
+
+
+def one_environment(records: list[dict], rejected: list[str]) -> tuple[list[dict], list[str]]:
+    """Per scenario, the records of one environment: where some were made in the environment this sbdata
+    gives their runs, the others (made on settings, a reward or a zone network since changed, or before
+    records named their environment) are rejected; records that all share an older environment are kept."""
+    by_scenario = defaultdict(list)
+    for r in records:
+        by_scenario[r["run"]["scenario"]].append(r)
+    good = []
+    for scenario, group in by_scenario.items():
+        now = [current_environment(r) for r in group]
+        current = [r for r, d in zip(group, now, strict=True) if d is not None and r.get("environment") == d]
+        if not current and len({r.get("environment") for r in group}) == 1:
+            good += group  # one older environment throughout: an old study, reported as it was
+            continue
+        for r in group:
+            if r in current:
+                good.append(r)
+            else:
+                made = r.get("environment") or "one no record named"
+                rejected.append(
+                    f"{r['run']['run_id']}: made in another environment of {scenario} ({made}) than the other "
+                    "records' or this sbdata's; report it on its own"
+                )
     return good, rejected
 
 

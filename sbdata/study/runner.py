@@ -14,6 +14,7 @@ shell started with SIGINT ignored) stop it the same way.
 
 from __future__ import annotations
 
+import json
 import signal
 import sys
 import threading
@@ -67,6 +68,7 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
     record = {
         "run": run.to_dict(),
         "status": "ok",
+        "environment": summary["environment"],
         "effective_gamma": cfg.effective_gamma,
         "summary": summary,
         "curve": [
@@ -111,8 +113,6 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
 def environments(spec: StudySpec) -> dict[str, str]:
     """A digest of every scenario the runs train in, with their env settings: all the scenario's settings
     (the reward's included) and its zone network's bytes, keyed by scenario (and env, where a run sets one)."""
-    import json
-
     from sbdata.env import make_config
     from sbdata.train.common import environment_digest
 
@@ -123,6 +123,32 @@ def environments(spec: StudySpec) -> dict[str, str]:
         if key not in out:
             out[key] = environment_digest(make_config(scenario=cfg.scenario, **cfg.env))
     return out
+
+
+def check_unrecorded_environments(spec: StudySpec, out: Path) -> None:
+    """For a results directory of an sbdata that recorded no environments: every run's stored references
+    must be what this sbdata measures for its environment, else the directory holds runs of another
+    scenario, reward or zone network (`StudySpecError`)."""
+    from sbdata.env import make_config
+    from sbdata.train.common import measure_references, same_references
+
+    fresh = {}
+    for run in spec.runs():
+        path = out / "runs" / run.run_id / "reference.json"
+        if not path.exists():
+            continue
+        cfg = run.train_config()
+        key = json.dumps([cfg.scenario, cfg.env], sort_keys=True)
+        if key not in fresh:
+            config = make_config(scenario=cfg.scenario, **cfg.env)
+            fresh[key] = measure_references(config, config.resolve().evaluation_seed)
+        stored = read_json(path, "reference days")
+        if not same_references(stored, fresh[key]):
+            raise StudySpecError(
+                f"results directory {out} was made in another environment of {cfg.scenario} than this sbdata's "
+                f"(run {run.run_id}: the floor returned {stored['floor']['episode_return']:.4f}, here "
+                f"{fresh[key]['floor']['episode_return']:.4f}); its runs would mix with new ones: use a new directory"
+            )
 
 
 def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
@@ -139,6 +165,8 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
                 f"results directory {out} holds study {old.get('name')!r} from another spec "
                 f"(sha256 {str(old.get('spec_sha256', '?'))[:12]}…); use a new directory"
             )
+        if "environments" not in old:
+            check_unrecorded_environments(spec, out)
         changed = sorted(k for k, v in old.get("environments", envs).items() if envs.get(k) != v)
         if changed:
             raise StudySpecError(
@@ -150,7 +178,7 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
     if old is None:
         (out / "records").mkdir(parents=True, exist_ok=True)
         (out / "spec.toml").write_bytes(Path(spec_path).read_bytes())
-    if old is None or "environments" not in old:  # directories made before environments were recorded gain them
+    if old is None or "environments" not in old:  # an older directory, checked above, gains them
         write_json(marker, {"name": spec.name, "spec_sha256": spec.sha256, "environments": envs}, sort_keys=False)
     (out / "records").mkdir(parents=True, exist_ok=True)
     return spec, out
@@ -165,7 +193,8 @@ def ensure_datasets(spec: StudySpec, progress: bool = False) -> list[str]:
     for run in spec.runs():
         mix = run.params.get("buffer", run.params.get("dataset"))
         if mix:
-            needed |= {s.dataset_id for s in parse_mix(mix, run.scenario, run.params.get("total", 50_000))}
+            env = run.train_config().env
+            needed |= {s.dataset_id for s in parse_mix(mix, run.scenario, run.params.get("total", 50_000), env=env)}
     return ensure_installed(sorted(needed), progress=progress)
 
 

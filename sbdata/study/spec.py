@@ -142,10 +142,10 @@ class RunSpec:
         env = eval_config(cfg.scenario, cfg.env)
         env.resolve()
         if self.algorithm == "sac":
-            sources = parse_mix(cfg.buffer, cfg.scenario)
+            sources = parse_mix(cfg.buffer, cfg.scenario, env=cfg.env)
             check_capacity(sources, cfg.buffer_capacity)
         else:
-            sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
+            sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions, env=cfg.env)
             if sum(s.transitions for s in sources) == 0:
                 raise TrainingError("offline training needs a non-empty dataset mix")
         check_sources(sources, env)

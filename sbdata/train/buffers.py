@@ -31,8 +31,12 @@ class Source:
     transitions: int
 
 
-def resolve_source(name: str, scenario: str) -> str:
-    """A full dataset id for `name` (an id, or a short name in `scenario`'s catalogue)."""
+def resolve_source(name: str, scenario: str, env: dict | None = None) -> str:
+    """A full dataset id for `name` (an id, or a short name in `scenario`'s catalogue): the newest version
+    recorded in the env of the keywords `env` (the scenario's own settings when None), or the newest of
+    all when none was (`check_sources` then names the difference)."""
+    from sbdata.env import make_config
+
     if name.startswith("sbdata/"):
         parse_id(name)
         return name
@@ -40,11 +44,18 @@ def resolve_source(name: str, scenario: str) -> str:
     if not versions:
         known = sorted({parse_id(r.id)["name"] for r in catalogue() if r.scenario == scenario})
         raise BufferSpecError(f"no dataset {name!r} for scenario {scenario!r}: known are {', '.join(known) or 'none'}")
-    return max(versions, key=lambda r: r.version).id
+    versions.sort(key=lambda r: r.version, reverse=True)
+    target = make_config(scenario=scenario, **(env or {}))
+    for recipe in versions:
+        recorded = make_config(**recipe.env_kwargs())
+        if recorded.fidelity == target.fidelity and recorded.resolve() == target.resolve():
+            return recipe.id
+    return versions[0].id
 
 
-def parse_mix(spec: str, scenario: str, total: int | None = None) -> list[Source]:
-    """Sources of a mix spec: counts (`a:1440,b:2880`), or fractions of `total` (`a:0.5,b:0.5`).
+def parse_mix(spec: str, scenario: str, total: int | None = None, env: dict | None = None) -> list[Source]:
+    """Sources of a mix spec: counts (`a:1440,b:2880`), or fractions of `total` (`a:0.5,b:0.5`), each the
+    newest version recorded in the env of the keywords `env` (`resolve_source`).
 
     "" or "empty" is the empty mix.
     """
@@ -76,7 +87,7 @@ def parse_mix(spec: str, scenario: str, total: int | None = None) -> list[Source
     for (name, _), count in zip(items, counts, strict=True):
         if count < 0:
             raise BufferSpecError(f"negative count for {name!r}")
-        sources.append(Source(resolve_source(name, scenario), int(count)))
+        sources.append(Source(resolve_source(name, scenario, env), int(count)))
     ids = [s.dataset_id for s in sources]
     if len(set(ids)) != len(ids):
         raise BufferSpecError(f"mix {spec!r} names a dataset twice")

@@ -49,10 +49,19 @@ def set_threads(n: int) -> None:
 
 def environment_digest(config: EnvConfig) -> str:
     """Names the environment a run trains in: every scenario setting after the config's overrides (the
-    reward's included, the description not) and the zone network's bytes."""
-    from sbdata.floor_search import scenario_digest
+    reward's included, the description not; defaults too, so a changed default changes it) and the zone
+    network's bytes."""
+    import hashlib
+    from dataclasses import asdict
 
-    return scenario_digest(config, ignore=("description",))
+    from sbdata.scenarios import zone_params_path
+
+    sc = config.resolve()
+    settings = {k: v for k, v in asdict(sc).items() if k != "description"}
+    params = zone_params_path(sc) if config.fidelity == "zone" else None
+    network = hashlib.sha256(params.read_bytes()).hexdigest() if params else None
+    text = json.dumps([settings, config.fidelity, network], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
 def eval_config(scenario: str, env: dict) -> EnvConfig:
@@ -72,24 +81,48 @@ def evaluate_actor(config: EnvConfig, act, seed: int) -> dict:
     return {**held, "training_days": references.mean_day(run_episodes(config, policy, [seed] * len(train), train))}
 
 
-def reference_days(run: RunDir, config: EnvConfig, seed: int) -> dict:
+def measure_references(config: EnvConfig, seed: int) -> dict:
     """The scenario's reference days (floor, schedule, random; `sbdata.references`) on the evaluation
-    seed, measured once per run directory (`reference.json`): for a day-sampling scenario, the means over
-    its held-out dates (and over its training-day evaluation dates, under "training")."""
-    path = run.path / "reference.json"
-    if path.exists():
-        reference = read_json(path, "reference days")
-        if {"floor", "schedule", "random"} <= set(reference):
-            return reference
+    seed: for a day-sampling scenario, the means over its held-out dates (and over its training-day
+    evaluation dates, under "training")."""
     dates = references.evaluation_dates(config)
     if dates is None:
-        reference = references.reference_days(config, seed)
-    else:
-        reference = {
-            **references.mean_references(config, dates, seed),
-            "training": references.mean_references(config, references.training_dates(config), seed),
-        }
+        return references.reference_days(config, seed)
+    return {
+        **references.mean_references(config, dates, seed),
+        "training": references.mean_references(config, references.training_dates(config), seed),
+    }
+
+
+def same_references(a: dict, b: dict) -> bool:
+    """Whether two reference measurements agree (returns and costs of floor, schedule and random)."""
+    keys = ("episode_return", "total_cost_usd")
+    return all(
+        np.isclose(a[p][k], b[p][k], rtol=1e-9, atol=1e-9) for p in ("floor", "schedule", "random") for k in keys
+    )
+
+
+def reference_days(run: RunDir, config: EnvConfig, seed: int) -> dict:
+    """`measure_references`, measured once per run directory (`reference.json`). A directory written
+    before runs recorded their environment is checked here: its stored references must be what this env
+    measures (a scenario or reward changed since refuses it), and then it is stamped with the environment."""
+    path = run.path / "reference.json"
+    stored = read_json(path, "reference days") if path.exists() else {}
+    if {"floor", "schedule", "random"} <= set(stored):
+        if run.unverified:
+            fresh = measure_references(config, seed)
+            if not same_references(stored, fresh):
+                raise TrainingError(
+                    f"run directory {run.path} was made in another environment than this one: its floor "
+                    f"returned {stored['floor']['episode_return']:.4f} at ${stored['floor']['total_cost_usd']:.2f}, "
+                    f"here {fresh['floor']['episode_return']:.4f} at ${fresh['floor']['total_cost_usd']:.2f} "
+                    "(a scenario setting, the reward or the zone network changed); use a new run directory"
+                )
+            run.stamp()
+        return stored
+    reference = measure_references(config, seed)
     write_json(path, reference)
+    run.stamp()
     return reference
 
 
@@ -108,18 +141,19 @@ class RunDir:
     A directory holding another config is refused, unless nothing of that run was trained yet
     (no checkpoint, no metric line past iteration 0): then the new config replaces it. The config's
     "environment" (`environment_digest`) refuses a run whose scenario changed since; a directory written
-    before runs recorded one is trusted and gains it.
+    before runs recorded one is checked against its stored references (`reference_days`) and gains it.
     """
 
     def __init__(self, path: str | Path, config: dict) -> None:
         self.path = Path(path)
         self.config = json.loads(json.dumps(config))
+        self.unverified = False  # a directory of an sbdata that recorded no environment: `reference_days` checks it
         saved = self.path / "config.json"
         if saved.exists():
             old = read_json(saved, "run config")
             if "environment" not in old and "environment" in self.config:
+                self.unverified = True
                 old = {**old, "environment": self.config["environment"]}
-                write_json(saved, old)
             if old != self.config:
                 if self.started():
                     diff = sorted(k for k in set(old) | set(self.config) if old.get(k) != self.config.get(k))
@@ -130,9 +164,16 @@ class RunDir:
                 for name in ("metrics.jsonl", "reference.json", "summary.json"):
                     (self.path / name).unlink(missing_ok=True)
                 write_json(saved, self.config)
+                self.unverified = False
         else:
             self.path.mkdir(parents=True, exist_ok=True)
             write_json(saved, self.config)
+
+    def stamp(self) -> None:
+        """Write the config (with its environment) once the directory is known to hold this env's run."""
+        if self.unverified:
+            write_json(self.path / "config.json", self.config)
+            self.unverified = False
 
     def started(self) -> bool:
         """Whether any training of this directory's run has happened (a checkpoint or a logged iteration)."""

@@ -97,7 +97,7 @@ def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
 
     Datasets of the mix that are not installed are generated from their recipes first.
     """
-    sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions)
+    sources = parse_mix(cfg.dataset, cfg.scenario, cfg.total_transitions, env=cfg.env)
     if not sources or sum(s.transitions for s in sources) == 0:
         raise TrainingError("offline training needs a non-empty dataset mix")
     pieces = load_pieces(sources, cfg.scenario, cfg.env, cfg.seed, progress)
@@ -169,6 +169,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     summary = {
         "algorithm": cfg.algorithm,
         "scenario": scenario.name,
+        "environment": run.config["environment"],
         "dataset": counts,
         "effective_gamma": cfg.effective_gamma,
         "updates": done,

@@ -124,7 +124,7 @@ def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
 
     Datasets of the mix that are not installed are generated from their recipes first.
     """
-    sources = parse_mix(cfg.buffer, cfg.scenario)
+    sources = parse_mix(cfg.buffer, cfg.scenario, env=cfg.env)
     check_capacity(sources, cfg.buffer_capacity)
     pieces = load_pieces(sources, cfg.scenario, cfg.env, cfg.seed, progress)
     counts = {s.dataset_id: s.transitions for s in sources}
@@ -363,6 +363,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
     summary = {
         "algorithm": "sac",
         "scenario": scenario.name,
+        "environment": run.config["environment"],
         "buffer": cfg.buffer,
         "initial_buffer": counts,
         "effective_gamma": cfg.effective_gamma,
