@@ -16,11 +16,12 @@ while true; do
         [ -e "$f" ] || continue
         case "$f" in *.failed.json) continue ;; esac
         name=$(basename "$f")
-        if [ ! -e "$tracked/$name" ]; then cp "$f" "$tracked/$name.tmp" && mv "$tracked/$name.tmp" "$tracked/$name"; new=$((new + 1)); fi
+        # new records, and records a resumed study rewrote (an older directory's gain their environment)
+        if ! cmp -s "$f" "$tracked/$name"; then cp "$f" "$tracked/$name.tmp" && mv "$tracked/$name.tmp" "$tracked/$name"; new=$((new + 1)); fi
     done
     if [ "$new" -gt 0 ]; then
         for attempt in 1 2 3 4 5; do
-            git add -- "$tracked" && git commit -q -m "$(basename "$(dirname "$tracked")"): $new more finished run record(s) ($(ls "$tracked" | wc -l) in all)" --only -- "$tracked" && break
+            git add -- "$tracked" && git commit -q -m "$(basename "$(dirname "$tracked")"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)" --only -- "$tracked" && break
             sleep 5
         done
     fi

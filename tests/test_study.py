@@ -175,8 +175,12 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     with pytest.raises(StudySpecError, match="made in another environment of sb1-summer"):
         run_study(spec, out, progress=False)
     reference.write_text(json.dumps(good))  # ... and gains them when they are what this sbdata measures
+    for path in records:  # as an older sbdata wrote them: without their environment
+        path.write_text(json.dumps({k: v for k, v in json.loads(path.read_text()).items() if k != "environment"}))
     assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
     assert "environments" in json.loads((out / "study.json").read_text())
+    envs = set(json.loads((out / "study.json").read_text())["environments"].values())
+    assert {json.loads(p.read_text())["environment"] for p in records} == envs, "its records gain them too"
     # A record of the same scenario made in another environment is not merged with the others.
     stale = json.loads(records[0].read_text())
     stale["run"]["run_id"] = "stale-run"

@@ -110,6 +110,12 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
         conn.close()
 
 
+def environment_key(run: RunSpec) -> str:
+    """A run's scenario, with the env settings it trains under where it has any."""
+    cfg = run.train_config()
+    return cfg.scenario if not cfg.env else f"{cfg.scenario} {json.dumps(cfg.env, sort_keys=True)}"
+
+
 def environments(spec: StudySpec) -> dict[str, str]:
     """A digest of every scenario the runs train in, with their env settings: all the scenario's settings
     (the reward's included) and its zone network's bytes, keyed by scenario (and env, where a run sets one)."""
@@ -118,8 +124,8 @@ def environments(spec: StudySpec) -> dict[str, str]:
 
     out = {}
     for run in spec.runs():
+        key = environment_key(run)
         cfg = run.train_config()
-        key = cfg.scenario if not cfg.env else f"{cfg.scenario} {json.dumps(cfg.env, sort_keys=True)}"
         if key not in out:
             out[key] = environment_digest(make_config(scenario=cfg.scenario, **cfg.env))
     return out
@@ -151,6 +157,18 @@ def check_unrecorded_environments(spec: StudySpec, out: Path) -> None:
             )
 
 
+def stamp_records(spec: StudySpec, out: Path, envs: dict[str, str]) -> None:
+    """Give the finished records of a checked older directory (`check_unrecorded_environments`) their
+    environment, so that they merge with the records its resumed runs will write."""
+    for run in spec.runs():
+        path = out / "records" / f"{run.run_id}.json"
+        if not path.exists():
+            continue
+        record = read_json(path, "run record")
+        if "environment" not in record:
+            write_json(path, {**record, "environment": envs[environment_key(run)]})
+
+
 def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
     """Check the spec and the results directory (refusing one made by another spec, or on scenarios that
     have changed since: their records would mix with new ones), then set it up."""
@@ -167,6 +185,7 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
             )
         if "environments" not in old:
             check_unrecorded_environments(spec, out)
+            stamp_records(spec, out, envs)
         changed = sorted(k for k, v in old.get("environments", envs).items() if envs.get(k) != v)
         if changed:
             raise StudySpecError(
