@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 import sbdata  # noqa: F401 - registers the ids
 from sbdata.env import INFO_KEYS, ActionError, SB1Env, SB1VectorEnv
 from sbdata.observations import FOURIER_NAMES, SBSIM_NAMES
-from sbdata.scenarios import ScenarioError
+from sbdata.scenarios import SCENARIOS, ScenarioError
 from sbdata.sim.errors import SimulationError, WaterBelowOutsideError
 from sbdata.sim.jit import PARALLEL_MIN_BATCH
 
@@ -242,7 +242,7 @@ def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
         SB1Env(plan_scale=0.2, calibrated=False)
 
 
-@pytest.mark.parametrize("name", ["sb1-summer", "sb1-winter", "sb1-shoulder", "sb1-winter-days", "sb1-shoulder-days"])
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_shipped_scenarios_reward_caps_are_above_what_the_building_draws(name):
     """The most-drawing constant action (coolest water, warmest supply air: docs/calibration.md) stays
     under the scenario's reward cap on its days, so the reward's cost term sees every watt."""
