@@ -67,9 +67,8 @@ def load_records(results: Path, extra: list[Path] = ()) -> tuple[list[dict], lis
 
 def current_environment(record: dict) -> str | None:
     """The digest of the environment this sbdata gives the record's run (None if it cannot be rebuilt)."""
-    from sbdata.env import make_config
     from sbdata.study.spec import RunSpec
-    from sbdata.train.common import environment_digest
+    from sbdata.train.common import environment_digest, eval_config
 
     run = record["run"]
     try:
@@ -77,7 +76,7 @@ def current_environment(record: dict) -> str | None:
             env = run["env"]
         else:
             env = RunSpec(**{k: v for k, v in run.items() if k != "run_id"}).train_config().env
-        return environment_digest(make_config(scenario=run["scenario"], **env))
+        return environment_digest(eval_config(run["scenario"], env))
     except (TypeError, ValueError):
         return None
 

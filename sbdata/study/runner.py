@@ -110,32 +110,27 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
         conn.close()
 
 
-def environment_key(run: RunSpec) -> str:
-    """A run's scenario, with the env settings it trains under where it has any."""
+def run_env(run: RunSpec):
+    """A run's env (an `EnvConfig`) and its key: the scenario, with the env settings where it has any."""
+    from sbdata.train.common import eval_config
+
     cfg = run.train_config()
-    return cfg.scenario if not cfg.env else f"{cfg.scenario} {json.dumps(cfg.env, sort_keys=True)}"
+    key = cfg.scenario if not cfg.env else f"{cfg.scenario} {json.dumps(cfg.env, sort_keys=True)}"
+    return key, eval_config(cfg.scenario, cfg.env)
 
 
 def environments(spec: StudySpec) -> dict[str, str]:
     """A digest of every scenario the runs train in, with their env settings: all the scenario's settings
-    (the reward's included) and its zone network's bytes, keyed by scenario (and env, where a run sets one)."""
-    from sbdata.env import make_config
+    (the reward's included) and its zone network's bytes, keyed by `run_env`'s key."""
     from sbdata.train.common import environment_digest
 
-    out = {}
-    for run in spec.runs():
-        key = environment_key(run)
-        cfg = run.train_config()
-        if key not in out:
-            out[key] = environment_digest(make_config(scenario=cfg.scenario, **cfg.env))
-    return out
+    return {key: environment_digest(config) for key, config in dict(map(run_env, spec.runs())).items()}
 
 
 def check_unrecorded_environments(spec: StudySpec, out: Path) -> None:
     """For a results directory of an sbdata that recorded no environments: every run's stored references
     must be what this sbdata measures for its environment, else the directory holds runs of another
     scenario, reward or zone network (`StudySpecError`)."""
-    from sbdata.env import make_config
     from sbdata.train.common import measure_references, same_references
 
     fresh = {}
@@ -143,15 +138,13 @@ def check_unrecorded_environments(spec: StudySpec, out: Path) -> None:
         path = out / "runs" / run.run_id / "reference.json"
         if not path.exists():
             continue
-        cfg = run.train_config()
-        key = json.dumps([cfg.scenario, cfg.env], sort_keys=True)
+        key, config = run_env(run)
         if key not in fresh:
-            config = make_config(scenario=cfg.scenario, **cfg.env)
             fresh[key] = measure_references(config, config.resolve().evaluation_seed)
         stored = read_json(path, "reference days")
         if not same_references(stored, fresh[key]):
             raise StudySpecError(
-                f"results directory {out} was made in another environment of {cfg.scenario} than this sbdata's "
+                f"results directory {out} was made in another environment of {run.scenario} than this sbdata's "
                 f"(run {run.run_id}: the floor returned {stored['floor']['episode_return']:.4f}, here "
                 f"{fresh[key]['floor']['episode_return']:.4f}); its runs would mix with new ones: use a new directory"
             )
@@ -166,7 +159,7 @@ def stamp_records(spec: StudySpec, out: Path, envs: dict[str, str]) -> None:
             continue
         record = read_json(path, "run record")
         if "environment" not in record:
-            write_json(path, {**record, "environment": envs[environment_key(run)]})
+            write_json(path, {**record, "environment": envs[run_env(run)[0]]})
 
 
 def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:

@@ -46,11 +46,19 @@ def resolve_source(name: str, scenario: str, env: dict | None = None) -> str:
         raise BufferSpecError(f"no dataset {name!r} for scenario {scenario!r}: known are {', '.join(known) or 'none'}")
     versions.sort(key=lambda r: r.version, reverse=True)
     target = make_config(scenario=scenario, **(env or {}))
-    for recipe in versions:
-        recorded = make_config(**recipe.env_kwargs())
-        if recorded.fidelity == target.fidelity and recorded.resolve() == target.resolve():
-            return recipe.id
-    return versions[0].id
+    return next((r.id for r in versions if not env_differences(r, target)), versions[0].id)
+
+
+def env_differences(recipe, config) -> list[str]:
+    """The scenario settings (and fidelity) in which `recipe`'s env differs from `config` (an `EnvConfig`)."""
+    import dataclasses
+
+    from sbdata.env import make_config
+
+    recorded = make_config(**recipe.env_kwargs())
+    a, b = recorded.resolve(), config.resolve()
+    differ = [f.name for f in dataclasses.fields(a) if getattr(a, f.name) != getattr(b, f.name)]
+    return differ + (["fidelity"] if recorded.fidelity != config.fidelity else [])
 
 
 def parse_mix(spec: str, scenario: str, total: int | None = None, env: dict | None = None) -> list[Source]:
@@ -101,10 +109,7 @@ def check_sources(sources: list[Source], config) -> None:
     """Each source's recipe holds the transitions asked of it and was recorded in `config`'s env (an
     `EnvConfig`): the same scenario settings and fidelity. Reward weights and observation sets may
     differ: `select` relabels and converts. `BufferSpecError` names the first mismatch."""
-    import dataclasses
-
     from sbdata.datasets import get_recipe
-    from sbdata.env import make_config
 
     for src in sources:
         if src.transitions == 0:
@@ -115,11 +120,7 @@ def check_sources(sources: list[Source], config) -> None:
                 f"buffer source {src.dataset_id} holds {recipe.transitions:,} transitions; "
                 f"{src.transitions:,} were asked for"
             )
-        recorded = make_config(**recipe.env_kwargs())
-        a, b = recorded.resolve(), config.resolve()
-        differ = [f.name for f in dataclasses.fields(a) if getattr(a, f.name) != getattr(b, f.name)]
-        if recorded.fidelity != config.fidelity:
-            differ.append("fidelity")
+        differ = env_differences(recipe, config)
         if differ:
             raise BufferSpecError(
                 f"buffer source {src.dataset_id} was recorded in another env than this run's "
