@@ -369,3 +369,26 @@ def test_every_lock_names_its_recipe_file(monkeypatch):
     monkeypatch.delenv("SBDATA_CATALOGUE", raising=False)
     stale = [r.id for r in sd.catalogue() if read_lock(r)["recipe_sha256"] != r.sha256()]
     assert stale == []
+
+
+def test_a_pinned_reward_cap_is_in_the_recovered_env(roots):
+    """A recipe that pins the reward's cap (as the versions made before a scenario's cap changed do)
+    records it in the env spec, so the env plain `minari` recovers replays the dataset's rewards."""
+    import gymnasium as gym
+    import minari
+
+    catalogue = Path(os.environ["SBDATA_CATALOGUE"])
+    pinned = "sbdata/sb1-summer/pinned-v1"
+    path = write_recipe(catalogue, pinned)
+    path.write_text(path.read_text() + "reward_max_electricity_w = 20000.0\n")
+    sd.generate(sd.get_recipe(pinned))
+    ds = minari.load_dataset(pinned)
+    env = ds.recover_environment()
+    assert env.unwrapped.scenario.reward_max_electricity_w == 20_000.0
+    ep = ds[0]
+    env.reset(seed=int(ep.id) + 7)
+    rewards = [env.step(a)[1] for a in ep.actions]
+    assert np.array_equal(np.asarray(rewards), ep.rewards)
+    uncapped = gym.make("sbdata/SB1-v0", plan_scale=0.15, calibrated=False)
+    uncapped.reset(seed=int(ep.id) + 7)
+    assert not np.array_equal(np.asarray([uncapped.step(a)[1] for a in ep.actions]), ep.rewards), "the pin matters"
