@@ -10,11 +10,14 @@ For one day-sampling scenario, at full size:
 2. the state a node network leaves out: the grid run again from the date's start field with every node's
    cells set to the node's mean, against the grid from the field itself;
 3. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
-   the structure and the fit: the shipped one, 3-hour fit windows, and a centre node in every large core
-   (`centre_cells`), each checked in closed loop on every held-out date.
+   the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
+   (`centre_cells`), and a state with 2 or 4 modes per zone (`zone_fit.residual_modes`, from snapshots
+   every hour of the fitting dates' grid runs), each checked in closed loop on every held-out date and
+   on the held-out week (`sb1-<climate>-week`), with its spectral radius.
 
 `--work` holds recorded grid days and reuses them (the same files `sbdata fit-zone --work` writes for the
-shipped layout); without it every grid day is recorded again (about a minute each, 15 per layout).
+shipped layout), the modes and the fitting dates recorded with them; without it every grid day is
+recorded again (about a minute and a half each: 15 per layout, 16 more for the modes).
 """
 
 from __future__ import annotations
@@ -26,14 +29,17 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 from sbdata.fit_zone import POLICY_NAMES, _check_day, fit_policies, fitting_dates
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
-from sbdata.sim.zone_fit import Trajectory, fit, record
+from sbdata.sim.zone_fit import Trajectory, fit, node_residuals, record, residual_modes
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
+MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
+SNAPSHOT_EVERY = 12  # steps between the grid snapshots the modes come from
 
 
 def main() -> None:
@@ -51,13 +57,13 @@ def main() -> None:
         raise SystemExit(f"--date {date} is not a held-out date of {sc.name}: {', '.join(held)}")
     fit_dates = fitting_dates(sc)
 
-    def recorded(d: str, centre_cells: int = 0) -> Trajectory:
+    def recorded(d: str, centre_cells: int = 0, n_steps: int = STEPS_PER_DAY) -> Trajectory:
         tag = "" if centre_cells == 0 else f"-centre{centre_cells}"
-        saved = None if args.work is None else args.work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}{tag}.npz"
+        saved = None if args.work is None else args.work / f"grid-{sc.reset_key()}-{d}-{n_steps}{tag}.npz"
 
         def make() -> Trajectory:
             t = time.perf_counter()
-            traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
+            traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), n_steps,
                           centre_cells=centre_cells)  # fmt: skip
             print(f"  recorded {d} (centre_cells {centre_cells}) in {time.perf_counter() - t:.0f} s", flush=True)
             return traj
@@ -93,10 +99,20 @@ def main() -> None:
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
     print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
+    week = get_scenario(sc.name.replace("-days", "-week"))
+    week_start = week.start_local[:10]
+    modes = fitted_modes(grid, sc, fit_dates, fields, cn, zl, args.work)
+    with_modes = {d: recorded_modes(grid, sc, d, fields[dates.index(d)], modes, args.work) for d in fit_dates}
     result["networks"] = {}
-    for label, horizon, centre in (("shipped", 12, 0), ("3-hour windows", 36, 0), ("centre nodes", 12, CENTRE_CELLS)):
-        data = Trajectory.concat([recorded(d, centre) for d in fit_dates])
-        params = fit(grid, data, horizon=horizon, centre_cells=centre)
+    variants = [("shipped", 12, 0, 0), ("3-hour windows", 36, 0, 0), ("centre nodes", 12, CENTRE_CELLS, 0)]
+    for label, horizon, centre, n_modes in variants + [(f"{m} modes per zone", 12, 0, m) for m in MODES]:
+        if n_modes:
+            keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)
+            data = Trajectory.concat([select_modes(with_modes[d], len(zl), keep) for d in fit_dates])
+            params = fit(grid, data, horizon=horizon, modes=modes[keep])
+        else:
+            data = Trajectory.concat([recorded(d, centre) for d in fit_dates])
+            params = fit(grid, data, horizon=horizon, centre_cells=centre)
         model = ZoneModel.from_params(params, grid.floorplan)
         zone = build_building(sc, fidelity="zone", zone_params=params)
         rows = [
@@ -106,21 +122,76 @@ def main() -> None:
                 zone, recorded(d, centre), sc.date_start_utc(d), fields[dates.index(d)], model, STEPS_PER_DAY
             )  # fmt: skip
         ]
+        week_rows = _check_day(zone, recorded(week_start, 0, week.n_steps), week.start_utc,
+                               fields[dates.index(week_start)], model, week.n_steps)  # fmt: skip
         rmse = [r["zone_temp_rmse_k"] for r in rows]
         cost = [abs(r["cost_rel_err"]) for r in rows]
+        week_rmse = [r["zone_temp_rmse_k"] for r in week_rows]
+        radius = float(np.abs(np.linalg.eigvals(params.a.toarray())).max())
         result["networks"][label] = {
             "nodes": params.n_nodes,
+            "spectral_radius": radius,
             "rmse_mean_k": float(np.mean(rmse)),
             "rmse_max_k": float(np.max(rmse)),
             "cost_abs_err_mean": float(np.mean(cost)),
             "cost_abs_err_max": float(np.max(cost)),
+            "week_rmse_k": week_rmse,
         }
         print(
-            f"  {label} ({params.n_nodes} nodes): zone T RMSE mean {np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; "
-            f"|cost error| mean {100 * np.mean(cost):.2f}%, worst {100 * np.max(cost):.2f}%",
+            f"  {label} ({params.n_nodes} nodes, spectral radius {radius:.5f}): zone T RMSE mean "
+            f"{np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost error| mean {100 * np.mean(cost):.2f}%, "
+            f"worst {100 * np.max(cost):.2f}%; held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K",
             flush=True,
         )
     print(json.dumps(result, indent=2))
+
+
+def fitted_modes(grid, sc, fit_dates, fields, cell_node, zl, work: Path | None) -> sp.csr_matrix:
+    """`max(MODES)` modes per zone from residual snapshots of the fitting dates' grid runs (cached in work)."""
+    saved = None if work is None else work / f"modes-{sc.reset_key()}-{max(MODES)}.npz"
+    if saved is not None and saved.exists():
+        return sp.load_npz(saved)
+    snaps = []
+
+    def keep(k: int, f: np.ndarray) -> None:
+        if k % SNAPSHOT_EVERY == 0:
+            snaps.append(node_residuals(cell_node, len(zl), f))
+
+    dates = sc.run_dates()
+    for d in fit_dates:
+        t = time.perf_counter()
+        record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY, snapshot=keep)
+        print(f"  snapshots of {d} in {time.perf_counter() - t:.0f} s", flush=True)
+    modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), max(MODES))
+    if saved is not None:
+        sp.save_npz(saved, modes)
+    return modes
+
+
+def recorded_modes(grid, sc, d: str, field: np.ndarray, modes: sp.csr_matrix, work: Path | None) -> Trajectory:
+    """A fitting date recorded with the modes in its state (cached in work)."""
+    per_zone = modes.shape[0] // grid.n_zones
+    saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-modes{per_zone}.npz"
+
+    def make() -> Trajectory:
+        t = time.perf_counter()
+        traj = record(grid, sc.date_start_utc(d), field, fit_policies(), STEPS_PER_DAY, modes=modes)
+        print(f"  recorded {d} with {per_zone} modes per zone in {time.perf_counter() - t:.0f} s", flush=True)
+        return traj
+
+    return Trajectory.cached(saved, make)
+
+
+def leading(per_zone: int, n: int, n_zones: int) -> np.ndarray:
+    """Rows of the `n` leading modes of every zone among `per_zone` a zone."""
+    return (np.arange(n_zones)[:, None] * per_zone + np.arange(n)[None, :]).ravel()
+
+
+def select_modes(traj: Trajectory, n_nodes: int, keep: np.ndarray) -> Trajectory:
+    """The trajectory with its nodes and the modes `keep` only."""
+    cols = np.concatenate([np.arange(n_nodes), n_nodes + keep])
+    rest = {f: getattr(traj, f) for f in Trajectory.fields()[2:]}
+    return Trajectory(nodes_pre=traj.nodes_pre[..., cols], nodes_post=traj.nodes_post[..., cols], **rest)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ from sbdata.scenarios import build, get_scenario
 from sbdata.sim.plan_generator import generate_sb1_plan
 from sbdata.sim.simulator import make_building
 from sbdata.sim.weather import SinusoidWeather
-from sbdata.sim.zone_fit import fit, record
+from sbdata.sim.zone_fit import fit, node_residuals, record, residual_modes
 from sbdata.sim.zone_model import CENTRE_LAYER, SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
 
 from .conftest import TINY
@@ -138,3 +138,73 @@ def test_centre_nodes_split_large_cores_only(fitted, tmp_path):
     split.save(tmp_path / "split.npz")
     assert ZoneParams.load(tmp_path / "split.npz").centre_cells == 2
     assert ZoneModel.from_params(ZoneParams.load(tmp_path / "split.npz"), fp).params.n_nodes == len(zl)
+
+
+@pytest.fixture(scope="module")
+def with_modes(fitted):
+    """A network whose state carries 2 modes per zone, from snapshots of a short recording."""
+    _, grid, start, _, _ = fitted
+    cell_node, zl = cell_nodes(grid.floorplan)
+    snaps = []
+
+    def keep(k: int, fields: np.ndarray) -> None:
+        snaps.append(node_residuals(cell_node, len(zl), fields))
+
+    record(grid, start, 294.0, fit_policies(), 24, snapshot=keep)
+    modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), 2)
+    data = record(grid, start, 294.0, fit_policies(), 24, modes=modes)
+    # Two hours of data cannot pin 2 modes a zone down: the fit says its network is unstable.
+    with pytest.warns(UserWarning, match="unstable: A's spectral radius is"):
+        params = fit(grid, data, modes=modes)
+    return modes, data, params
+
+
+def test_modes_are_orthonormal_patterns_within_nodes(fitted, with_modes):
+    _, grid, _, _, params = fitted
+    modes, _, _ = with_modes
+    np.testing.assert_allclose((modes @ modes.T).toarray(), np.eye(modes.shape[0]), atol=1e-9)
+    cell_node, zl = cell_nodes(grid.floorplan)
+    assert modes.shape == (2 * grid.n_zones, cell_node.size)
+    # Every mode lies in its own zone's cells and has zero mean over each of its nodes.
+    for i in range(0, modes.shape[0], 7):
+        row = modes.getrow(i)
+        nodes = cell_node[row.indices]
+        assert (zl[nodes, 0] == i // 2).all()
+        sums = np.bincount(nodes, weights=row.data, minlength=len(zl))
+        np.testing.assert_allclose(sums, 0.0, atol=1e-9)
+
+
+def test_a_state_with_modes_maps_fields_steps_and_round_trips(fitted, with_modes, tmp_path):
+    _, grid, _, _, plain = fitted
+    modes, _, params = with_modes
+    assert params.n_modes == modes.shape[0] and params.n_nodes == plain.n_nodes + params.n_modes
+    model = ZoneModel.from_params(params, grid.floorplan)
+    field = np.random.default_rng(0).uniform(285.0, 300.0, grid.floorplan.shape)
+    state = model.field_to_nodes(field)[0]
+    np.testing.assert_allclose(
+        state[: plain.n_nodes], ZoneModel.from_params(plain, grid.floorplan).field_to_nodes(field)[0]
+    )
+    np.testing.assert_allclose(state[plain.n_nodes :], modes @ field.ravel())
+    # A uniform field has no pattern; at the outdoor temperature with no heat it stays as it is.
+    x = model.initial(290.0, 2)
+    assert (x[:, plain.n_nodes :] == 0).all()
+    new, _, _ = model.advance(x, np.zeros((2, grid.n_zones)), np.full(2, 290.0))
+    np.testing.assert_allclose(new[:, : plain.n_nodes], 290.0, atol=1e-9)
+    np.testing.assert_allclose(new[:, plain.n_nodes :], 0.0, atol=1e-9)
+    # Modes are not air: zone means read the nodes only.
+    np.testing.assert_allclose(
+        model.zone_means(model.initial(field, 1)), grid.thermal.zone_means(field[None]), atol=1e-4
+    )
+    params.save(tmp_path / "m.npz")
+    again = ZoneModel.from_params(ZoneParams.load(tmp_path / "m.npz"), grid.floorplan)
+    np.testing.assert_array_equal(again.field_to_nodes(field), model.field_to_nodes(field))
+    q = np.random.default_rng(1).uniform(0, 2000, (1, grid.n_zones))
+    x = model.initial(field, 1)
+    np.testing.assert_array_equal(model.advance(x, q, np.full(1, 289.0))[0], again.advance(x, q, np.full(1, 289.0))[0])
+
+
+def test_fit_refuses_trajectories_recorded_without_the_modes(fitted, with_modes):
+    _, grid, _, plain_data, _ = fitted
+    modes, _, _ = with_modes
+    with pytest.raises(ValueError, match="record them with the same layout"):
+        fit(grid, plain_data, modes=modes)

@@ -10,11 +10,20 @@ its one-step change on physically signed differences,
 
 over the other nodes o of its zone and the mean temperatures y_j of the zones next to it. A
 building at one uniform temperature equal to the outside with no heat therefore stays there.
+
+With `modes` (`residual_modes`: per zone, the leading patterns of grid snapshots' fields less their node
+means), the state carries each mode's coefficient after the nodes. A node's change then also depends on
+its zone's modes (either sign), and a mode's change on its own decay (>= 0), its zone's other modes, the
+differences of its zone's and neighbours' nodes, the outdoor temperature and the zone's heat (either
+sign). Such a network is not stable by construction, and `fit` warns when it is not: measured on the
+winter days, modes lower the held-out days' error but grow over a week (bench/zone_limits.py,
+docs/validation.md).
 """
 
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +37,7 @@ from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.zone_model import (
     AIR_LAYERS,
     LAYER_EDGES_CELLS,
+    MODE_LAYER,
     SHELL_LAYER,
     WALL_LAYER,
     ZoneParams,
@@ -84,8 +94,14 @@ def record(
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS,
     progress: bool = False,
     centre_cells: int = 0,
+    modes: sp.csr_matrix | None = None,
+    snapshot: Callable[[int, np.ndarray], None] | None = None,
 ) -> Trajectory:
-    """Run `len(policies)` grid buildings side by side for `n_steps` and record them as nodes."""
+    """Run `len(policies)` grid buildings side by side for `n_steps` and record them as nodes.
+
+    modes: the state's modes (`residual_modes`), recorded after the nodes. snapshot(k, fields): called
+    with the (B, H*W) float32 fields before step k and, with k = n_steps, after the last.
+    """
     if building.fidelity != "grid":
         raise ValueError("record() needs a grid-fidelity building")
     b = len(policies)
@@ -93,22 +109,75 @@ def record(
     n = len(zl)
     state = reset(building, start_utc, b, initial_temp, seeds=list(seeds or range(b)), n_steps=n_steps)
     out = {f: [] for f in Trajectory.fields()}
+
+    def nodes() -> np.ndarray:
+        x = node_means(cell_node, n, state.temp)
+        return x if modes is None else np.hstack([x, (modes @ state.temp.reshape(b, -1).T.astype(np.float64)).T])
+
     for k in tqdm(range(n_steps), disable=not progress, file=sys.stderr, unit="step", desc="recording"):
         actions = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
         water = np.concatenate([np.atleast_1d(a[0]) for a in actions]).astype(np.float64)
         air = np.concatenate([np.atleast_1d(a[1]) for a in actions]).astype(np.float64)
-        before = node_means(cell_node, n, state.temp)
+        if snapshot is not None:
+            snapshot(k, state.temp.reshape(b, -1))
+        before = nodes()
         heat = state.zone_q.copy() if building.physics.heat_lag_one_step else None
         o = step(building, state, water, air)
         out["nodes_pre"].append(before)
-        out["nodes_post"].append(node_means(cell_node, n, state.temp))
+        out["nodes_post"].append(nodes())
         out["heat_w"].append(heat if heat is not None else o["q_zone_w"])
         out["outside_k"].append(o["outside_temp_solve"])
         out["rec_k"].append(o["t_rec_solve"])
         out["zone_post"].append(o["zone_temp_post"])
         out["cost_usd"].append(o["electricity_cost_usd"] + o["gas_cost_usd"])
         out["co2_kg"].append(o["co2_kg"])
+    if snapshot is not None:
+        snapshot(n_steps, state.temp.reshape(b, -1))
     return Trajectory(**{f: np.stack(v) for f, v in out.items()})
+
+
+def node_residuals(cell_node: np.ndarray, n_nodes: int, fields: np.ndarray) -> np.ndarray:
+    """(B, cells in nodes) float32: fields (B, H*W) less their node means, at the cells of `cell_node` >= 0."""
+    inside = cell_node >= 0
+    means = node_means(cell_node, n_nodes, fields)
+    return (fields[:, inside] - means[:, cell_node[inside]]).astype(np.float32)
+
+
+def residual_modes(cell_node: np.ndarray, node_zone: np.ndarray, residuals: np.ndarray, per_zone: int) -> sp.csr_matrix:
+    """(Z * per_zone, H*W) modes: per zone, the `per_zone` leading POD patterns of snapshot residuals.
+
+    residuals: (S, cells in nodes) from `node_residuals`. Each mode is a unit vector over its zone's cells
+    with zero mean over every node (a mix of residuals), so projecting a field on it ignores the node
+    means; modes are ordered zone by zone, the strongest first, with a fixed sign (largest weight > 0).
+    """
+    inside = np.flatnonzero(cell_node >= 0)
+    zone_of_cell = node_zone[cell_node[inside]]
+    rows, cols, vals = [], [], []
+    for z in range(int(node_zone.max()) + 1):
+        cells = np.flatnonzero(zone_of_cell == z)
+        r = residuals[:, cells].astype(np.float64)
+        # Method of snapshots: the eigenvectors of the (S, S) Gram matrix give the leading patterns.
+        lam, v = np.linalg.eigh(r @ r.T)
+        order = np.argsort(lam)[::-1][:per_zone]
+        if min(len(order), len(cells)) < per_zone or lam[order[-1]] <= 1e-12 * max(lam[order[0]], 1e-300):
+            raise ValueError(f"zone {z}: the snapshots do not span {per_zone} modes; take more or fewer")
+        patterns = v[:, order].T @ r  # (per_zone, cells)
+        # Exactly zero over every node (the float32 snapshots leave ~1e-8), then orthonormal.
+        node = cell_node[inside[cells]]
+        _, local = np.unique(node, return_inverse=True)
+        n_local = local.max() + 1
+        for mode in patterns:
+            mode -= (np.bincount(local, weights=mode, minlength=n_local) / np.bincount(local, minlength=n_local))[local]
+        q, _ = np.linalg.qr(patterns.T)
+        for k, mode in enumerate(q.T):
+            mode = mode * np.sign(mode[np.argmax(np.abs(mode))])
+            rows.append(np.full(len(cells), z * per_zone + k))
+            cols.append(inside[cells])
+            vals.append(mode)
+    n_zones = int(node_zone.max()) + 1
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_zones * per_zone, len(cell_node))
+    )
 
 
 def fit(
@@ -119,6 +188,7 @@ def fit(
     horizon: int = 12,
     meta: dict | None = None,
     centre_cells: int = 0,
+    modes: sp.csr_matrix | None = None,
 ) -> ZoneParams:
     """Least-squares `ZoneParams` of `building`'s plan from recorded grid trajectories.
 
@@ -128,14 +198,23 @@ def fit(
     """
     fp = building.floorplan
     cell_node, zl = cell_nodes(fp, layer_edges, centre_cells)
-    if cell_node.max() + 1 != data.nodes_pre.shape[-1]:
+    n_modes = 0 if modes is None else modes.shape[0]
+    if cell_node.max() + 1 + n_modes != data.nodes_pre.shape[-1]:
         raise ValueError(
             f"the trajectories hold {data.nodes_pre.shape[-1]} nodes, the layout (layer_edges {layer_edges}, "
-            f"centre_cells {centre_cells}) gives {cell_node.max() + 1}: record them with the same layout"
+            f"centre_cells {centre_cells}, {n_modes} modes) gives {cell_node.max() + 1 + n_modes}: record them "
+            "with the same layout"
         )
-    n, z = len(zl), fp.n_zones
+    n_cell, z = len(zl), fp.n_zones
+    per_zone = n_modes // z
+    if n_modes:
+        mode_zone = zl[cell_node[modes.indices[modes.indptr[:-1]]], 0]
+        if n_modes % z or not np.array_equal(mode_zone, np.repeat(np.arange(z), per_zone)):
+            raise ValueError("modes: expected the same number of modes for every zone, zone by zone")
+        zl = np.vstack([zl, np.stack([mode_zone, np.full(n_modes, MODE_LAYER)], axis=1)])
+    n = len(zl)
     counts = np.bincount(cell_node[cell_node >= 0], minlength=n).astype(np.float64)
-    is_air = np.isin(zl[:, 1], AIR_LAYERS)
+    is_air = np.isin(zl[:, 1], AIR_LAYERS)  # modes are not air
     air_counts = np.where(is_air, counts, 0.0)
     zone_cells = np.bincount(zl[:, 0], weights=air_counts, minlength=z)
     weight = air_counts / zone_cells[zl[:, 0]]
@@ -151,7 +230,8 @@ def fit(
     rows, cols, vals = [], [], []
     bq_rows, bq_cols, bq_vals = [], [], []
     e = np.zeros(n)
-    nodes_of_zone = [np.flatnonzero(zl[:, 0] == i) for i in range(z)]
+    nodes_of_zone = [np.flatnonzero((zl[:, 0] == i) & (zl[:, 1] != MODE_LAYER)) for i in range(z)]
+    modes_of_zone = [n_cell + i * per_zone + np.arange(per_zone) for i in range(z)]
     # The node that touches the outside: the outermost wall layer, or the air nearest the exterior wall.
     outermost = np.array(
         [
@@ -159,7 +239,7 @@ def fit(
             for nodes in nodes_of_zone
         ]
     )
-    for p in range(n):
+    for p in range(n_cell):
         zone = zl[p, 0]
         others = [o for o in nodes_of_zone[zone] if o != p]
         # Heat crosses a shared wall between air near it on both sides: couple to each air node of the
@@ -173,6 +253,8 @@ def fit(
             t_out - xp if touches_outside else np.zeros_like(xp),
             q[..., zone] if is_air[p] else np.zeros_like(xp),
         ]
+        # Where in the zone its heat sits: its modes, with either sign.
+        columns += [x0[..., m] for m in modes_of_zone[zone]] + [-x0[..., m] for m in modes_of_zone[zone]]
         design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
         scale = np.sqrt((design**2).mean(axis=0))
         scale[scale == 0] = 1.0
@@ -185,14 +267,56 @@ def fit(
         coef = nnls(lhs, np.concatenate([target, np.zeros(k)]), maxiter=50 * k)[0] / scale
         # A node cannot give away more than it has in one step: cap the difference weights at 1 in total,
         # which keeps A's diagonal >= 0 (no overshoot) as well as its rows <= 1.
-        weights = coef[:-1]
+        n_o = len(others)
+        weights = coef[: n_o + 1]
         if weights.sum() > 1.0:
-            coef[:-1] = weights / weights.sum()
+            coef[: n_o + 1] = weights / weights.sum()
         # A: x_p' = x_p (1 - sum of difference weights) + sum coef * x_other (+ zone means via `mean`).
-        diag = 1.0 - coef[: len(others) + 1].sum()
+        diag = 1.0 - coef[: n_o + 1].sum()
         row = {p: diag}
-        for o, g in zip(others, coef[: len(others)], strict=True):
+        for o, g in zip(others, coef[:n_o], strict=True):
             row[o] = row.get(o, 0.0) + g
+        signed = coef[n_o + 2 : n_o + 2 + per_zone] - coef[n_o + 2 + per_zone :]
+        for m, g in zip(modes_of_zone[zone], signed, strict=True):
+            row[m] = g
+        for o, v in row.items():
+            rows.append(p)
+            cols.append(o)
+            vals.append(v)
+        e[p] = coef[n_o]
+        bq_rows.append(p)
+        bq_cols.append(zone)
+        bq_vals.append(coef[n_o + 1])
+
+    for p in range(n_cell, n):
+        zone = zl[p, 0]
+        # A mode decays (its pattern spreads out), is fed by its zone's other modes, and changes with the
+        # differences that move heat inside the zone: between its nodes, to the neighbours' air, to the
+        # outside, and with the zone's heat. The decay is >= 0 and the rest takes either sign.
+        ref = nodes_of_zone[zone][0]
+        others = [o for o in nodes_of_zone[zone] if o != ref]
+        others += [o for j in adj[zone].indices for o in nodes_of_zone[j] if is_air[o]]
+        fed_by = [m for m in modes_of_zone[zone] if m != p]
+        xr = x0[..., ref]
+        signed = [x0[..., m] for m in fed_by] + [x0[..., o] - xr for o in others] + [t_out - xr, q[..., zone]]
+        columns = [-x0[..., p]] + signed + [-c for c in signed]
+        design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
+        scale = np.sqrt((design**2).mean(axis=0))
+        scale[scale == 0] = 1.0
+        d = design / scale
+        k = d.shape[1]
+        lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
+        target = np.concatenate([change[:, :, p].reshape(-1), np.zeros(k)])
+        coef = nnls(lhs, target, maxiter=50 * k)[0] / scale
+        decay = min(coef[0], 1.0)
+        coef = coef[1 : 1 + len(signed)] - coef[1 + len(signed) :]
+        row = {p: 1.0 - decay}
+        for m, g in zip(fed_by, coef[: len(fed_by)], strict=True):
+            row[m] = g
+        between = coef[len(fed_by) : len(fed_by) + len(others)]
+        for o, g in zip(others, between, strict=True):
+            row[o] = row.get(o, 0.0) + g
+        row[ref] = row.get(ref, 0.0) - between.sum() - coef[-2]
         for o, v in row.items():
             rows.append(p)
             cols.append(o)
@@ -202,6 +326,13 @@ def fit(
         bq_cols.append(zone)
         bq_vals.append(coef[-1])
 
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    if n_modes and (radius := float(np.abs(np.linalg.eigvals(a.toarray())).max())) > 1.0 + 1e-9:
+        warnings.warn(
+            f"the fitted network with {n_modes} modes is unstable: A's spectral radius is {radius:.5f} > 1, so "
+            f"a pattern grows by {radius ** (86400.0 / building.dt):.3g}x a day",
+            stacklevel=2,
+        )
     # Return-air readout: rec = alpha * air mean + beta * exterior-wall mean + r_out * T_inf + r_0.
     air_share = air_counts / air_counts.sum()
     wall = ~is_air
@@ -212,7 +343,7 @@ def fit(
         node_zone=zl[:, 0],
         node_layer=zl[:, 1],
         node_weight=weight,
-        a=sp.csr_matrix((vals, (rows, cols)), shape=(n, n)),
+        a=a,
         bq=sp.csr_matrix((bq_vals, (bq_rows, bq_cols)), shape=(n, z)),
         e=e,
         c=np.zeros(n),
@@ -222,6 +353,7 @@ def fit(
         layer_edges=layer_edges,
         meta=dict(meta or {}),
         centre_cells=centre_cells,
+        modes=modes,
     )
 
 

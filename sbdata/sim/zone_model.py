@@ -11,6 +11,11 @@ with `A` sparse (a node couples to the nodes of its own zone and the means of ne
 `q` each zone's VAV heat (W) and `T_inf` the outdoor temperature (K). The air handler's return
 temperature (sbsim: the whole grid's mean, walls and outside cells included) is the linear readout
 `w_rec . x + r_out T_inf + r_0`.
+
+Optionally (`ZoneParams.modes`) the state also carries *modes*: per zone, the coefficients of the field's
+within-node pattern on a few fixed spatial patterns (`zone_fit.residual_modes`, from grid snapshots). A
+node mean says how much heat a node holds, not where in it; the modes carry where, which decides how
+fast it reaches the walls and the neighbours. They follow the nodes in the state, with node weight 0.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ WALL_LAYER = 3  # exterior wall behind the shell
 SHELL_LAYER = 4  # exterior-wall cells touching outside space
 CENTRE_LAYER = 5  # with `centre_cells`: core air farther than that from the zone's boundary
 N_LAYERS = 6
+MODE_LAYER = 6  # a mode of a zone's within-node pattern (`ZoneParams.modes`), after all the nodes
 AIR_LAYERS = (0, 1, 2, CENTRE_LAYER)
 
 
@@ -51,10 +57,15 @@ class ZoneParams:
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS
     meta: dict = field(default_factory=dict)
     centre_cells: int = 0  # > 0: core air farther than this many cells from the zone's boundary is a node
+    modes: sp.csr_matrix | None = None  # (n_modes, H*W): each mode's weights over cells, rows orthonormal
 
     @property
     def n_nodes(self) -> int:
         return len(self.node_zone)
+
+    @property
+    def n_modes(self) -> int:
+        return 0 if self.modes is None else self.modes.shape[0]
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(
@@ -76,6 +87,16 @@ class ZoneParams:
             layer_edges=np.array(self.layer_edges),
             meta=np.array(repr(self.meta)),
             centre_cells=np.array(self.centre_cells),
+            **(
+                {}
+                if self.modes is None
+                else {
+                    "modes_data": self.modes.data,
+                    "modes_indices": self.modes.indices,
+                    "modes_indptr": self.modes.indptr,
+                    "modes_shape": np.array(self.modes.shape),
+                }
+            ),
         )
 
     @classmethod
@@ -98,6 +119,12 @@ class ZoneParams:
                 layer_edges=tuple(int(v) for v in d["layer_edges"]),
                 meta=ast.literal_eval(str(d["meta"])),
                 centre_cells=int(d["centre_cells"]) if "centre_cells" in d else 0,
+                modes=sp.csr_matrix(
+                    (d["modes_data"], d["modes_indices"], d["modes_indptr"]),
+                    shape=tuple(d["modes_shape"]),
+                )
+                if "modes_data" in d
+                else None,
             )
 
 
@@ -266,8 +293,15 @@ class ZoneModel:
     @classmethod
     def from_params(cls, params: ZoneParams, fp: FloorPlan) -> ZoneModel:
         nodes, zl = cell_nodes(fp, params.layer_edges, params.centre_cells)
-        if len(zl) != params.n_nodes or not (
-            np.array_equal(zl[:, 0], params.node_zone) and np.array_equal(zl[:, 1], params.node_layer)
+        n_cell_nodes = params.n_nodes - params.n_modes
+        if (
+            len(zl) != n_cell_nodes
+            or not (
+                np.array_equal(zl[:, 0], params.node_zone[:n_cell_nodes])
+                and np.array_equal(zl[:, 1], params.node_layer[:n_cell_nodes])
+            )
+            or not np.all(params.node_layer[n_cell_nodes:] == MODE_LAYER)
+            or (params.modes is not None and params.modes.shape[1] != fp.shape[0] * fp.shape[1])
         ):
             raise ValueError(
                 f"zone parameters do not fit this floor plan: they have {params.n_nodes} nodes, the plan "
@@ -293,9 +327,12 @@ class ZoneModel:
         )
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
-        """Node temperatures (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean."""
+        """The state (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean (K), then the modes'
+        coefficients (K, projections of the field on them)."""
+        p = self.params
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
-        return node_means(self.cell_node, self.params.n_nodes, f)
+        means = node_means(self.cell_node, p.n_nodes - p.n_modes, f)
+        return means if p.modes is None else np.hstack([means, (p.modes @ f.T).T])
 
     def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
         """(B, n) node temperatures from a uniform K value, (n,) / (B, n) nodes, or (H, W) / (B, H, W) fields."""
@@ -303,6 +340,8 @@ class ZoneModel:
         n = self.params.n_nodes
         if v.ndim >= 2 and v.shape[-2:] == self.shape:
             v = self.field_to_nodes(v)
+        elif v.ndim == 0 and self.params.n_modes:  # a uniform field: no pattern within its nodes
+            v = np.concatenate([np.full(n - self.params.n_modes, float(v)), np.zeros(self.params.n_modes)])
         elif not (v.ndim == 0 or v.shape[-1] == n):
             raise ValueError(
                 f"initial temperature for the zone fidelity must be a scalar, ({n},) nodes or a "
