@@ -29,17 +29,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
-from sbdata.fit_zone import POLICY_NAMES, _check_day, fit_policies, fitting_dates
+from sbdata.fit_zone import POLICY_NAMES, _check_day, fit_policies, fitted_modes, fitting_dates, recorded_with_modes
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
-from sbdata.sim.zone_fit import Trajectory, fit, node_residuals, record, residual_modes
+from sbdata.sim.zone_fit import Trajectory, fit, record
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
-SNAPSHOT_EVERY = 12  # steps between the grid snapshots the modes come from
 
 
 def main() -> None:
@@ -101,8 +99,10 @@ def main() -> None:
     print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     week = get_scenario(sc.name.replace("-days", "-week"))
     week_start = week.start_local[:10]
-    modes = fitted_modes(grid, sc, fit_dates, fields, cn, zl, args.work)
-    with_modes = {d: recorded_modes(grid, sc, d, fields[dates.index(d)], modes, args.work) for d in fit_dates}
+    modes = fitted_modes(grid, sc, fields, max(MODES), args.work, progress=True)
+    with_modes = {
+        d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, args.work, progress=True) for d in fit_dates
+    }
     result["networks"] = {}
     variants = [("shipped", 12, 0, 0), ("3-hour windows", 36, 0, 0), ("centre nodes", 12, CENTRE_CELLS, 0)]
     for label, horizon, centre, n_modes in variants + [(f"{m} modes per zone", 12, 0, m) for m in MODES]:
@@ -136,50 +136,16 @@ def main() -> None:
             "cost_abs_err_mean": float(np.mean(cost)),
             "cost_abs_err_max": float(np.max(cost)),
             "week_rmse_k": week_rmse,
+            "zones_without_modes": len(params.meta.get("zones_without_modes", [])),
         }
         print(
-            f"  {label} ({params.n_nodes} nodes, spectral radius {radius:.5f}): zone T RMSE mean "
+            f"  {label} ({params.n_nodes} nodes, {len(params.meta.get('zones_without_modes', []))} zones without "
+            f"modes, spectral radius {radius:.5f}): zone T RMSE mean "
             f"{np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost error| mean {100 * np.mean(cost):.2f}%, "
             f"worst {100 * np.max(cost):.2f}%; held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K",
             flush=True,
         )
     print(json.dumps(result, indent=2))
-
-
-def fitted_modes(grid, sc, fit_dates, fields, cell_node, zl, work: Path | None) -> sp.csr_matrix:
-    """`max(MODES)` modes per zone from residual snapshots of the fitting dates' grid runs (cached in work)."""
-    saved = None if work is None else work / f"modes-{sc.reset_key()}-{max(MODES)}.npz"
-    if saved is not None and saved.exists():
-        return sp.load_npz(saved)
-    snaps = []
-
-    def keep(k: int, f: np.ndarray) -> None:
-        if k % SNAPSHOT_EVERY == 0:
-            snaps.append(node_residuals(cell_node, len(zl), f))
-
-    dates = sc.run_dates()
-    for d in fit_dates:
-        t = time.perf_counter()
-        record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY, snapshot=keep)
-        print(f"  snapshots of {d} in {time.perf_counter() - t:.0f} s", flush=True)
-    modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), max(MODES))
-    if saved is not None:
-        sp.save_npz(saved, modes)
-    return modes
-
-
-def recorded_modes(grid, sc, d: str, field: np.ndarray, modes: sp.csr_matrix, work: Path | None) -> Trajectory:
-    """A fitting date recorded with the modes in its state (cached in work)."""
-    per_zone = modes.shape[0] // grid.n_zones
-    saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-modes{per_zone}.npz"
-
-    def make() -> Trajectory:
-        t = time.perf_counter()
-        traj = record(grid, sc.date_start_utc(d), field, fit_policies(), STEPS_PER_DAY, modes=modes)
-        print(f"  recorded {d} with {per_zone} modes per zone in {time.perf_counter() - t:.0f} s", flush=True)
-        return traj
-
-    return Trajectory.cached(saved, make)
 
 
 def leading(per_zone: int, n: int, n_zones: int) -> np.ndarray:

@@ -234,6 +234,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", help="where to write zone/ and reset/ (default: the cache, ~/.cache/sbdata)"
     )
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
+    fz.add_argument(
+        "--modes",
+        type=_non_negative_int,
+        default=0,
+        metavar="N",
+        help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
+        "a second grid run of every fitting date)",
+    )
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     fz.add_argument("--plan-scale", type=_number, metavar="S", help="linear scale of the generated plan (default 1.0)")
     ev = commands.add_parser(
@@ -507,9 +515,12 @@ def fit_zone(args: argparse.Namespace) -> int:
             raise ValueError("fit day-sampling scenarios (sb1-*-days) on their own: they fit across many days")
         for sc in sampled:
             weeks = [w for w in SCENARIOS.values() if w.zone_network == sc.name]
-            report = run_fit_days(sc, weeks[0] if weeks else None, out, Path(args.work) if args.work else None)
+            work = Path(args.work) if args.work else None
+            report = run_fit_days(sc, weeks[0] if weeks else None, out, work, modes_per_zone=args.modes)
             print(json.dumps({k: v for k, v in report.items() if k != "days"}, indent=2))
         return 0
+    if args.modes:
+        raise ValueError("--modes fits day-sampling scenarios (sb1-*-days) only")
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))
     return 0

@@ -17,12 +17,13 @@ import time
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
 from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
 from sbdata.sim.simulator import Building, reset, step
-from sbdata.sim.zone_fit import RecordPolicy, Trajectory, fit, record
-from sbdata.sim.zone_model import ZoneModel
+from sbdata.sim.zone_fit import RecordPolicy, Trajectory, fit, node_residuals, record, residual_modes
+from sbdata.sim.zone_model import ZoneModel, cell_nodes
 from sbdata.simulate import min_action, schedule
 
 POLICY_NAMES = ("schedule", "min-action", "max-action", "random-hourly")
@@ -167,10 +168,53 @@ def _check_day(zone_building, grid_traj: Trajectory, start_utc: float, initial, 
     return rows
 
 
+SNAPSHOT_EVERY = 12  # steps between the grid snapshots modes come from (an hour)
+
+
+def fitted_modes(grid: Building, scenario: Scenario, fields: np.ndarray, per_zone: int, work_dir: Path | None,
+                 progress: bool = False) -> sp.csr_matrix:  # fmt: skip
+    """`per_zone` modes a zone from residual snapshots, every `SNAPSHOT_EVERY` steps, of the grid runs of the
+    scenario's fitting dates under the fitting policies (`zone_fit.residual_modes`; cached in work_dir)."""
+    saved = None if work_dir is None else work_dir / f"modes-{scenario.reset_key()}-{per_zone}.npz"
+    if saved is not None and saved.exists():
+        return sp.load_npz(saved)
+    cell_node, zl = cell_nodes(grid.floorplan)
+    snaps = []
+
+    def keep(k: int, f: np.ndarray) -> None:
+        if k % SNAPSHOT_EVERY == 0:
+            snaps.append(node_residuals(cell_node, len(zl), f))
+
+    dates = scenario.run_dates()
+    for d in fitting_dates(scenario):
+        record(grid, scenario.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
+               progress=progress, snapshot=keep)  # fmt: skip
+    modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), per_zone)
+    if saved is not None:
+        saved.parent.mkdir(parents=True, exist_ok=True)
+        sp.save_npz(saved, modes)
+    return modes
+
+
+def recorded_with_modes(grid: Building, scenario: Scenario, date: str, field: np.ndarray, modes: sp.csr_matrix,
+                        work_dir: Path | None, progress: bool = False) -> Trajectory:  # fmt: skip
+    """One date's grid day under the fitting policies, its state with `modes` (cached in work_dir)."""
+    per_zone = modes.shape[0] // grid.n_zones
+    name = f"grid-{scenario.reset_key()}-{date}-{STEPS_PER_DAY}-modes{per_zone}.npz"
+    saved = None if work_dir is None else work_dir / name
+    start = scenario.date_start_utc(date)
+    return Trajectory.cached(
+        saved, lambda: record(grid, start, field, fit_policies(), STEPS_PER_DAY, progress=progress, modes=modes)
+    )
+
+
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
-                 progress: bool = True) -> dict:  # fmt: skip
+                 progress: bool = True, modes_per_zone: int = 0) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
-    the grid on every held-out date and, with `week`, on the whole week after them (held out)."""
+    the grid on every held-out date and, with `week`, on the whole week after them (held out).
+
+    modes_per_zone > 0: the state carries that many modes a zone (`fitted_modes`), which takes a second
+    grid run of every fitting date, for the snapshots."""
     from sbdata.scenarios import grid_run_fields
 
     clock = time.perf_counter()
@@ -186,11 +230,14 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
             saved, lambda: record(grid, start, fields[dates.index(date)], fit_policies(), n_steps, progress=progress)
         )
 
-    params = fit(
-        grid,
-        Trajectory.concat([recorded(d) for d in fit_dates]),
-        meta={"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"},
-    )
+    meta = {"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"}
+    if modes_per_zone:
+        modes = fitted_modes(grid, scenario, fields, modes_per_zone, work_dir, progress)
+        data = [recorded_with_modes(grid, scenario, d, fields[dates.index(d)], modes, work_dir, progress)
+                for d in fit_dates]  # fmt: skip
+        params = fit(grid, Trajectory.concat(data), meta=meta | {"modes_per_zone": modes_per_zone}, modes=modes)
+    else:
+        params = fit(grid, Trajectory.concat([recorded(d) for d in fit_dates]), meta=meta)
     name = scenario.network_name()
     (out_dir / "zone").mkdir(parents=True, exist_ok=True)
     (out_dir / "reset").mkdir(parents=True, exist_ok=True)
@@ -198,7 +245,9 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     model = ZoneModel.from_params(params, grid.floorplan)
     np.savez_compressed(out_dir / "reset" / f"{scenario.reset_key()}.npz", nodes=model.field_to_nodes(fields))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
-    report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "days": []}
+    report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
+              "modes_per_zone": modes_per_zone,
+              "zones_without_modes": params.meta.get("zones_without_modes", []), "days": []}  # fmt: skip
     for date in fit_dates + scenario.held_out_dates():
         rows = _check_day(zone_building, recorded(date), scenario.date_start_utc(date), fields[dates.index(date)],
                           model, STEPS_PER_DAY)  # fmt: skip

@@ -172,3 +172,34 @@ def test_fit_across_days_checks_every_held_out_date(tiny_days, tmp_path):
     with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
         assert d["nodes"].shape[0] == 3  # one node field per day of the run
     assert json.loads((tmp_path / "zone" / f"{tiny_days.network_name()}-report.json").read_text())["scenario"]
+
+
+def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days, tmp_path):
+    """`sbdata fit-zone --modes N`: the network's state has N modes a zone, and the stored reset states too."""
+    from sbdata.fit_zone import run_fit_days
+    from sbdata.scenarios import build
+    from sbdata.sim.zone_model import MODE_LAYER, ZoneParams
+
+    report = run_fit_days(tiny_days, None, tmp_path, work_dir=tmp_path / "work", progress=False, modes_per_zone=1)
+    params = ZoneParams.load(tmp_path / report["network"])
+    n_zones = params.bq.shape[1]
+    assert params.n_modes == n_zones and (params.node_layer == MODE_LAYER).sum() == n_zones
+    assert report["modes_per_zone"] == 1 and report["nodes"] == params.n_nodes
+    assert report["zones_without_modes"] == params.meta["zones_without_modes"]
+    assert np.abs(np.linalg.eigvals(params.a.toarray())).max() <= 1.0 + 1e-9
+    with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+        assert d["nodes"].shape == (3, params.n_nodes)
+    assert sorted(p.name for p in (tmp_path / "work").glob("modes-*.npz")) == [f"modes-{tiny_days.reset_key()}-1.npz"]
+    zone = build(tiny_days, fidelity="zone", zone_params=params)
+    assert zone.thermal.params.n_modes == n_zones
+    assert all(np.isfinite(d["zone_temp_rmse_k"]) for d in report["days"])
+
+
+def test_fit_zone_modes_are_refused_for_a_one_day_scenario(tmp_path, capsys):
+    from sbdata.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["fit-zone", "sb1-summer", "--modes", "2", "--out", str(tmp_path / "out")])
+    assert exit_.value.code == 2
+    assert "--modes fits day-sampling scenarios" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

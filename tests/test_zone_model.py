@@ -10,8 +10,8 @@ from sbdata.scenarios import build, get_scenario
 from sbdata.sim.plan_generator import generate_sb1_plan
 from sbdata.sim.simulator import make_building
 from sbdata.sim.weather import SinusoidWeather
-from sbdata.sim.zone_fit import fit, node_residuals, record, residual_modes
-from sbdata.sim.zone_model import CENTRE_LAYER, SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
+from sbdata.sim.zone_fit import Trajectory, fit, node_residuals, record, residual_modes
+from sbdata.sim.zone_model import CENTRE_LAYER, MODE_LAYER, SHELL_LAYER, ZoneModel, ZoneParams, cell_nodes
 
 from .conftest import TINY
 
@@ -153,10 +153,7 @@ def with_modes(fitted):
     record(grid, start, 294.0, fit_policies(), 24, snapshot=keep)
     modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), 2)
     data = record(grid, start, 294.0, fit_policies(), 24, modes=modes)
-    # Two hours of data cannot pin 2 modes a zone down: the fit says its network is unstable.
-    with pytest.warns(UserWarning, match="unstable: A's spectral radius is"):
-        params = fit(grid, data, modes=modes)
-    return modes, data, params
+    return modes, data, fit(grid, data, modes=modes)
 
 
 def test_modes_are_orthonormal_patterns_within_nodes(fitted, with_modes):
@@ -172,6 +169,29 @@ def test_modes_are_orthonormal_patterns_within_nodes(fitted, with_modes):
         assert (zl[nodes, 0] == i // 2).all()
         sums = np.bincount(nodes, weights=row.data, minlength=len(zl))
         np.testing.assert_allclose(sums, 0.0, atol=1e-9)
+
+
+def test_a_network_with_modes_is_stable(fitted, with_modes):
+    """Zones whose modes would make the network unstable are refitted without them, and named."""
+    _, grid, _, _, plain = fitted
+    _, data, params = with_modes
+    dropped = params.meta["zones_without_modes"]
+    assert 0 < len(dropped) < params.bq.shape[1], "two hours of data pin some zones' modes down, not all"
+    assert np.abs(np.linalg.eigvals(params.a.toarray())).max() <= 1.0 + 1e-9
+    a = params.a.tocsr()
+    for zone in range(params.bq.shape[1]):
+        nodes = np.flatnonzero((params.node_zone == zone) & (params.node_layer != MODE_LAYER))
+        modes = np.flatnonzero((params.node_zone == zone) & (params.node_layer == MODE_LAYER))
+        reads_modes = a[nodes][:, modes].nnz > 0
+        assert reads_modes == (zone not in dropped)
+        if zone in dropped:
+            assert a[modes].nnz == 0, "a dropped zone's modes decay at once"
+    # A dropped zone's nodes are fitted as without modes, row for row.
+    n = plain.n_nodes
+    rest = {f: getattr(data, f) for f in Trajectory.fields()[2:]}
+    without = fit(grid, Trajectory(nodes_pre=data.nodes_pre[..., :n], nodes_post=data.nodes_post[..., :n], **rest))
+    nodes = np.flatnonzero((params.node_zone == dropped[0]) & (params.node_layer != MODE_LAYER))
+    np.testing.assert_array_equal(params.a[nodes][:, :n].toarray(), without.a[nodes].toarray())
 
 
 def test_a_state_with_modes_maps_fields_steps_and_round_trips(fitted, with_modes, tmp_path):

@@ -15,9 +15,9 @@ With `modes` (`residual_modes`: per zone, the leading patterns of grid snapshots
 means), the state carries each mode's coefficient after the nodes. A node's change then also depends on
 its zone's modes (either sign), and a mode's change on its own decay (>= 0), its zone's other modes, the
 differences of its zone's and neighbours' nodes, the outdoor temperature and the zone's heat (either
-sign). Such a network is not stable by construction, and `fit` warns when it is not: measured on the
-winter days, modes lower the held-out days' error but grow over a week (bench/zone_limits.py,
-docs/validation.md).
+sign). Such a network is not stable by construction (fitted freely, a winter network's modes grew by up
+to 1.8% a step), so `fit` refits without modes every zone that an eigenvector above 1 lives in, until
+none is left; `meta["zones_without_modes"]` names them (bench/zone_limits.py, docs/validation.md).
 """
 
 from __future__ import annotations
@@ -227,9 +227,6 @@ def fit(
     t_out = data.outside_k
     change = data.nodes_post[horizon - 1 :] - x0[: len(x0) - horizon + 1]
 
-    rows, cols, vals = [], [], []
-    bq_rows, bq_cols, bq_vals = [], [], []
-    e = np.zeros(n)
     nodes_of_zone = [np.flatnonzero((zl[:, 0] == i) & (zl[:, 1] != MODE_LAYER)) for i in range(z)]
     modes_of_zone = [n_cell + i * per_zone + np.arange(per_zone) for i in range(z)]
     # The node that touches the outside: the outermost wall layer, or the air nearest the exterior wall.
@@ -239,8 +236,11 @@ def fit(
             for nodes in nodes_of_zone
         ]
     )
-    for p in range(n_cell):
+
+    def node_row(p: int, with_modes: bool) -> tuple[dict, float, float]:
+        """Node p's row of A, its e and its heat gain."""
         zone = zl[p, 0]
+        own_modes = modes_of_zone[zone] if with_modes else []
         others = [o for o in nodes_of_zone[zone] if o != p]
         # Heat crosses a shared wall between air near it on both sides: couple to each air node of the
         # neighbouring zones, not to their means (which their cold outer layers drag down).
@@ -254,7 +254,7 @@ def fit(
             q[..., zone] if is_air[p] else np.zeros_like(xp),
         ]
         # Where in the zone its heat sits: its modes, with either sign.
-        columns += [x0[..., m] for m in modes_of_zone[zone]] + [-x0[..., m] for m in modes_of_zone[zone]]
+        columns += [x0[..., m] for m in own_modes] + [-x0[..., m] for m in own_modes]
         design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
         scale = np.sqrt((design**2).mean(axis=0))
         scale[scale == 0] = 1.0
@@ -276,19 +276,13 @@ def fit(
         row = {p: diag}
         for o, g in zip(others, coef[:n_o], strict=True):
             row[o] = row.get(o, 0.0) + g
-        signed = coef[n_o + 2 : n_o + 2 + per_zone] - coef[n_o + 2 + per_zone :]
-        for m, g in zip(modes_of_zone[zone], signed, strict=True):
+        signed = coef[n_o + 2 : n_o + 2 + len(own_modes)] - coef[n_o + 2 + len(own_modes) :]
+        for m, g in zip(own_modes, signed, strict=True):
             row[m] = g
-        for o, v in row.items():
-            rows.append(p)
-            cols.append(o)
-            vals.append(v)
-        e[p] = coef[n_o]
-        bq_rows.append(p)
-        bq_cols.append(zone)
-        bq_vals.append(coef[n_o + 1])
+        return row, coef[n_o], coef[n_o + 1]
 
-    for p in range(n_cell, n):
+    def mode_row(p: int) -> tuple[dict, float, float]:
+        """Mode p's row of A, its e and its heat gain."""
         zone = zl[p, 0]
         # A mode decays (its pattern spreads out), is fed by its zone's other modes, and changes with the
         # differences that move heat inside the zone: between its nodes, to the neighbours' air, to the
@@ -317,17 +311,27 @@ def fit(
         for o, g in zip(others, between, strict=True):
             row[o] = row.get(o, 0.0) + g
         row[ref] = row.get(ref, 0.0) - between.sum() - coef[-2]
-        for o, v in row.items():
-            rows.append(p)
-            cols.append(o)
-            vals.append(v)
-        e[p] = coef[-2]
-        bq_rows.append(p)
-        bq_cols.append(zone)
-        bq_vals.append(coef[-1])
+        return row, coef[-2], coef[-1]
 
-    a = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
-    if n_modes and (radius := float(np.abs(np.linalg.eigvals(a.toarray())).max())) > 1.0 + 1e-9:
+    fitted = {p: node_row(p, True) for p in range(n_cell)} | {p: mode_row(p) for p in range(n_cell, n)}
+    # A zone keeps its modes only if the network stays stable with them: the zones an unstable eigenvector
+    # lives in are refitted without (their node rows read no modes, their modes decay at once).
+    without_modes: set[int] = set()
+    while True:
+        a, e, bq = _assemble(fitted, n, z, zl)
+        if not n_modes:
+            break
+        radius, unstable = _unstable_zones(a, zl[:, 0], z)
+        if radius <= 1.0 + 1e-9 or unstable <= without_modes:
+            break
+        for zone in unstable - without_modes:
+            for p in nodes_of_zone[zone]:
+                fitted[p] = node_row(p, False)
+            for p in modes_of_zone[zone]:
+                fitted[p] = ({}, 0.0, 0.0)
+        without_modes |= unstable
+
+    if n_modes and radius > 1.0 + 1e-9:
         warnings.warn(
             f"the fitted network with {n_modes} modes is unstable: A's spectral radius is {radius:.5f} > 1, so "
             f"a pattern grows by {radius ** (86400.0 / building.dt):.3g}x a day",
@@ -344,17 +348,41 @@ def fit(
         node_layer=zl[:, 1],
         node_weight=weight,
         a=a,
-        bq=sp.csr_matrix((bq_vals, (bq_rows, bq_cols)), shape=(n, z)),
+        bq=bq,
         e=e,
         c=np.zeros(n),
         rec_weight=r[0] * air_share + r[1] * outer_share,
         rec_out=float(r[2]),
         rec_const=float(r[3]),
         layer_edges=layer_edges,
-        meta=dict(meta or {}),
+        meta=dict(meta or {}) | ({"zones_without_modes": sorted(without_modes)} if n_modes else {}),
         centre_cells=centre_cells,
         modes=modes,
     )
+
+
+def _assemble(fitted: dict[int, tuple[dict, float, float]], n: int, z: int, zl: np.ndarray):
+    """A (n, n), e (n,) and Bq (n, Z) from each node's (row, e, heat gain)."""
+    rows, cols, vals = [], [], []
+    e = np.zeros(n)
+    for p in range(n):
+        row, e[p], _ = fitted[p]
+        rows += [p] * len(row)
+        cols += list(row)
+        vals += list(row.values())
+    gain = np.array([fitted[p][2] for p in range(n)])
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    return a, e, sp.csr_matrix((gain, (np.arange(n), zl[:, 0])), shape=(n, z))
+
+
+def _unstable_zones(a: sp.csr_matrix, node_zone: np.ndarray, z: int) -> tuple[float, set[int]]:
+    """A's spectral radius, and the zones holding >= 5% of an eigenvector whose eigenvalue exceeds 1."""
+    w, v = np.linalg.eig(a.toarray())
+    zones: set[int] = set()
+    for i in np.flatnonzero(np.abs(w) > 1.0 + 1e-9):
+        share = np.bincount(node_zone, weights=np.abs(v[:, i]) ** 2, minlength=z)
+        zones |= set(np.flatnonzero(share >= 0.05 * share.sum()).tolist())
+    return float(np.abs(w).max()), zones
 
 
 def _window_sum(a: np.ndarray, h: int) -> np.ndarray:
