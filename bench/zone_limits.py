@@ -2,6 +2,7 @@
 
     python bench/zone_limits.py --scenario sb1-winter-days --work /tmp/fitwork17
     python bench/zone_limits.py --scenario sb1-winter-days --date 2023-01-29 --work DIR
+    python bench/zone_limits.py --scenario sb1-summer-days --work DIR --variants shipped,modes
 
 For one day-sampling scenario, at full size:
 
@@ -37,6 +38,7 @@ from sbdata.sim.zone_fit import Trajectory, fit, record
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
+VARIANTS = ("shipped", "windows", "centre", "modes")
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
 
@@ -45,7 +47,15 @@ def main() -> None:
     ap.add_argument("--scenario", default="sb1-winter-days")
     ap.add_argument("--date", help="held-out date for parts 1 and 2 (default: the last)")
     ap.add_argument("--work", type=Path, help="folder of recorded grid days, reused")
+    ap.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"networks of part 3, comma-separated among {', '.join(VARIANTS)} (default: all)",
+    )
     args = ap.parse_args()
+    chosen = args.variants.split(",")
+    if unknown := sorted(set(chosen) - set(VARIANTS)):
+        raise SystemExit(f"--variants: unknown {', '.join(unknown)}; choose among {', '.join(VARIANTS)}")
     sc = get_scenario(args.scenario)
     grid = build_building(sc, fidelity="grid")
     fields = grid_run_fields(sc, progress=True)
@@ -99,13 +109,20 @@ def main() -> None:
     print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     week = get_scenario(sc.name.replace("-days", "-week"))
     week_start = week.start_local[:10]
-    modes = fitted_modes(grid, sc, fields, max(MODES), args.work, progress=True)
-    with_modes = {
-        d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, args.work, progress=True) for d in fit_dates
-    }
+    if "modes" in chosen:
+        modes = fitted_modes(grid, sc, fields, max(MODES), args.work, progress=True)
+        with_modes = {
+            d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, args.work, progress=True)
+            for d in fit_dates
+        }
     result["networks"] = {}
-    variants = [("shipped", 12, 0, 0), ("3-hour windows", 36, 0, 0), ("centre nodes", 12, CENTRE_CELLS, 0)]
-    for label, horizon, centre, n_modes in variants + [(f"{m} modes per zone", 12, 0, m) for m in MODES]:
+    variants = {
+        "shipped": [("shipped", 12, 0, 0)],
+        "windows": [("3-hour windows", 36, 0, 0)],
+        "centre": [("centre nodes", 12, CENTRE_CELLS, 0)],
+        "modes": [(f"{m} modes per zone", 12, 0, m) for m in MODES],
+    }
+    for label, horizon, centre, n_modes in [v for name in VARIANTS if name in chosen for v in variants[name]]:
         if n_modes:
             keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)
             data = Trajectory.concat([select_modes(with_modes[d], len(zl), keep) for d in fit_dates])
