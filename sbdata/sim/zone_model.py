@@ -335,7 +335,8 @@ class ZoneModel:
         return means if p.modes is None else np.hstack([means, (p.modes @ f.T).T])
 
     def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
-        """(B, n) node temperatures from a uniform K value, (n,) / (B, n) nodes, or (H, W) / (B, H, W) fields."""
+        """(B, n) states from a uniform K value (no pattern: modes 0), (n,) / (B, n) states (nodes, then any
+        modes), or (H, W) / (B, H, W) fields."""
         v = np.asarray(value, np.float64)
         n = self.params.n_nodes
         if v.ndim >= 2 and v.shape[-2:] == self.shape:
