@@ -152,6 +152,7 @@ def main() -> None:
             "rmse_max_k": float(np.max(rmse)),
             "cost_abs_err_mean": float(np.mean(cost)),
             "cost_abs_err_max": float(np.max(cost)),
+            "within_goal": [sum(r <= 0.05 for r in rmse), sum(c <= 0.01 for c in cost), len(rows)],
             "week_rmse_k": week_rmse,
             "zones_without_modes": len(params.meta.get("zones_without_modes", [])),
         }
@@ -159,7 +160,9 @@ def main() -> None:
             f"  {label} ({params.n_nodes} nodes, {len(params.meta.get('zones_without_modes', []))} zones without "
             f"modes, spectral radius {radius:.5f}): zone T RMSE mean "
             f"{np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost error| mean {100 * np.mean(cost):.2f}%, "
-            f"worst {100 * np.max(cost):.2f}%; held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K",
+            f"worst {100 * np.max(cost):.2f}%; {sum(r <= 0.05 for r in rmse)} of {len(rows)} day-policies within "
+            f"0.05 K, {sum(c <= 0.01 for c in cost)} within 1%; "
+            f"held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K",
             flush=True,
         )
     print(json.dumps(result, indent=2))
