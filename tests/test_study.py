@@ -155,6 +155,11 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert result == {"runs": 6, "skipped": 0, "done": 6, "failed": {}}
     records = sorted((out / "records").glob("*.json"))
     assert len(records) == 6
+    # Compute across resumes: the run's iterations' own times, whatever process ran them.
+    first = json.loads(records[0].read_text())
+    lines = [json.loads(x) for x in (out / "runs" / first["run"]["run_id"] / "metrics.jsonl").read_text().splitlines()]
+    spent = sum(m.get("collect_s", 0.0) + m.get("update_s", 0.0) + m.get("eval_s", 0.0) for m in lines)
+    assert first["train_time_s"] == pytest.approx(spent) and 0 < spent
     assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
 
     other = write(tmp_path, TINY_SPEC.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"), "other.toml")

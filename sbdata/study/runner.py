@@ -65,6 +65,7 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
     clock = time.perf_counter()
     run_dir = out / "runs" / run.run_id
     summary = train_sac(cfg, run_dir) if run.algorithm == "sac" else train_offline(cfg, run_dir)
+    metrics = read_jsonl(run_dir / "metrics.jsonl", "training metrics")
     record = {
         "run": run.to_dict(),
         "status": "ok",
@@ -73,11 +74,13 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
         "summary": summary,
         "curve": [
             {"iteration": m["iteration"], "total_cost_usd": m["eval"]["total_cost_usd"], "temperature": m.get("temp")}
-            for m in read_jsonl(run_dir / "metrics.jsonl", "training metrics")
+            for m in metrics
             if "eval" in m
         ],
         "datasets": dataset_checksums(summary),
         "wall_time_s": time.perf_counter() - clock,
+        # A resumed run's wall time covers its last process only; its iterations' own times cover them all.
+        "train_time_s": sum(m.get("collect_s", 0.0) + m.get("update_s", 0.0) + m.get("eval_s", 0.0) for m in metrics),
         "sbdata_version": sbdata.__version__,
     }
     write_json(out / "records" / f"{run.run_id}.json", record)
