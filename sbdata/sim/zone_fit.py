@@ -42,6 +42,7 @@ from sbdata.sim.zone_model import (
     WALL_LAYER,
     ZoneParams,
     cell_nodes,
+    fields_to_state,
     node_means,
     zone_adjacency,
 )
@@ -111,8 +112,7 @@ def record(
     out = {f: [] for f in Trajectory.fields()}
 
     def nodes() -> np.ndarray:
-        x = node_means(cell_node, n, state.temp)
-        return x if modes is None else np.hstack([x, (modes @ state.temp.reshape(b, -1).T.astype(np.float64)).T])
+        return fields_to_state(cell_node, n, modes, state.temp.reshape(b, -1))
 
     for k in tqdm(range(n_steps), disable=not progress, file=sys.stderr, unit="step", desc="recording"):
         actions = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
@@ -152,8 +152,9 @@ def residual_modes(cell_node: np.ndarray, node_zone: np.ndarray, residuals: np.n
     """
     inside = np.flatnonzero(cell_node >= 0)
     zone_of_cell = node_zone[cell_node[inside]]
+    n_zones = int(node_zone.max()) + 1
     rows, cols, vals = [], [], []
-    for z in range(int(node_zone.max()) + 1):
+    for z in range(n_zones):
         cells = np.flatnonzero(zone_of_cell == z)
         r = residuals[:, cells].astype(np.float64)
         # Method of snapshots: the eigenvectors of the (S, S) Gram matrix give the leading patterns.
@@ -174,7 +175,6 @@ def residual_modes(cell_node: np.ndarray, node_zone: np.ndarray, residuals: np.n
             rows.append(np.full(len(cells), z * per_zone + k))
             cols.append(inside[cells])
             vals.append(mode)
-    n_zones = int(node_zone.max()) + 1
     return sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_zones * per_zone, len(cell_node))
     )
@@ -255,16 +255,9 @@ def fit(
         ]
         # Where in the zone its heat sits: its modes, with either sign.
         columns += [x0[..., m] for m in own_modes] + [-x0[..., m] for m in own_modes]
-        design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
-        scale = np.sqrt((design**2).mean(axis=0))
-        scale[scale == 0] = 1.0
-        d = design / scale
-        target = change[:, :, p].reshape(-1)
         # Every coupling and the heat gain are >= 0 (heat flows down gradients): non-negative least squares,
         # which also keeps A non-negative with row sums <= 1, so the network is stable.
-        k = d.shape[1]
-        lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
-        coef = nnls(lhs, np.concatenate([target, np.zeros(k)]), maxiter=50 * k)[0] / scale
+        coef = _window_nnls(columns, change[:, :, p], horizon, ridge)
         # A node cannot give away more than it has in one step: cap the difference weights at 1 in total,
         # which keeps A's diagonal >= 0 (no overshoot) as well as its rows <= 1.
         n_o = len(others)
@@ -294,14 +287,7 @@ def fit(
         xr = x0[..., ref]
         signed = [x0[..., m] for m in fed_by] + [x0[..., o] - xr for o in others] + [t_out - xr, q[..., zone]]
         columns = [-x0[..., p]] + signed + [-c for c in signed]
-        design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
-        scale = np.sqrt((design**2).mean(axis=0))
-        scale[scale == 0] = 1.0
-        d = design / scale
-        k = d.shape[1]
-        lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
-        target = np.concatenate([change[:, :, p].reshape(-1), np.zeros(k)])
-        coef = nnls(lhs, target, maxiter=50 * k)[0] / scale
+        coef = _window_nnls(columns, change[:, :, p], horizon, ridge)
         decay = min(coef[0], 1.0)
         coef = coef[1 : 1 + len(signed)] - coef[1 + len(signed) :]
         row = {p: 1.0 - decay}
@@ -383,6 +369,18 @@ def _unstable_zones(a: sp.csr_matrix, node_zone: np.ndarray, z: int) -> tuple[fl
         share = np.bincount(node_zone, weights=np.abs(v[:, i]) ** 2, minlength=z)
         zones |= set(np.flatnonzero(share >= 0.05 * share.sum()).tolist())
     return float(np.abs(w).max()), zones
+
+
+def _window_nnls(columns: list[np.ndarray], change: np.ndarray, horizon: int, ridge: float) -> np.ndarray:
+    """Non-negative ridge least squares of a node's change over `horizon`-step windows on the window sums of
+    its per-step regressors `columns` (each (N, B)), on columns scaled to unit RMS; coefficients unscaled."""
+    design = _window_sum(np.stack(columns, axis=-1), horizon).reshape(-1, len(columns))
+    scale = np.sqrt((design**2).mean(axis=0))
+    scale[scale == 0] = 1.0
+    d = design / scale
+    k = d.shape[1]
+    lhs = np.vstack([d, np.sqrt(ridge * len(d)) * np.eye(k)])
+    return nnls(lhs, np.concatenate([change.reshape(-1), np.zeros(k)]), maxiter=50 * k)[0] / scale
 
 
 def _window_sum(a: np.ndarray, h: int) -> np.ndarray:

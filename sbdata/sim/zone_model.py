@@ -276,6 +276,12 @@ def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndar
     return np.stack([np.bincount(idx, weights=row[inside], minlength=n_nodes) / counts for row in flat])
 
 
+def fields_to_state(cell_node: np.ndarray, n_nodes: int, modes: sp.csr_matrix | None, fields: np.ndarray) -> np.ndarray:
+    """(B, n) states of fields (B, H*W): each node's cell mean (K), then each mode's projection (K)."""
+    means = node_means(cell_node, n_nodes, fields)
+    return means if modes is None else np.hstack([means, (modes @ fields.T.astype(np.float64)).T])
+
+
 @dataclass(frozen=True)
 class ZoneModel:
     """The zone fidelity of one floor plan: `ZoneParams` plus the cell-to-node map for grid fields."""
@@ -331,8 +337,7 @@ class ZoneModel:
         coefficients (K, projections of the field on them)."""
         p = self.params
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
-        means = node_means(self.cell_node, p.n_nodes - p.n_modes, f)
-        return means if p.modes is None else np.hstack([means, (p.modes @ f.T).T])
+        return fields_to_state(self.cell_node, p.n_nodes - p.n_modes, p.modes, f)
 
     def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
         """(B, n) states from a uniform K value (no pattern: modes 0), (n,) / (B, n) states (nodes, then any
