@@ -179,13 +179,20 @@ def fitted_modes(grid: Building, scenario: Scenario, fields: np.ndarray, per_zon
     if saved is not None and saved.exists():
         return sp.load_npz(saved)
     cell_node, zl = cell_nodes(grid.floorplan)
+    dates = scenario.run_dates()
+    n_snaps = len(fitting_dates(scenario)) * (STEPS_PER_DAY // SNAPSHOT_EVERY + 1) * len(fit_policies())
+    smallest = int(np.bincount(zl[cell_node[cell_node >= 0], 0]).min())
+    if per_zone > min(n_snaps, smallest):
+        raise ValueError(
+            f"{per_zone} modes a zone: the {n_snaps} snapshots and the smallest zone's {smallest} cells allow at "
+            f"most {min(n_snaps, smallest)}"
+        )
     snaps = []
 
     def keep(k: int, f: np.ndarray) -> None:
         if k % SNAPSHOT_EVERY == 0:
             snaps.append(node_residuals(cell_node, len(zl), f))
 
-    dates = scenario.run_dates()
     for d in fitting_dates(scenario):
         record(grid, scenario.date_start_utc(d), fields[dates.index(d)], fit_policies(), STEPS_PER_DAY,
                progress=progress, snapshot=keep)  # fmt: skip

@@ -195,6 +195,15 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     assert all(np.isfinite(d["zone_temp_rmse_k"]) for d in report["days"])
 
 
+def test_more_modes_than_the_snapshots_allow_are_refused_before_any_grid_run(tiny_days, tmp_path):
+    from sbdata.fit_zone import run_fit_days
+
+    with pytest.raises(ValueError, match="modes a zone: the .* snapshots and the smallest zone's"):
+        run_fit_days(tiny_days, None, tmp_path / "out", work_dir=tmp_path / "work", progress=False,
+                     modes_per_zone=10_000)  # fmt: skip
+    assert not (tmp_path / "out").exists() and not (tmp_path / "work").exists()
+
+
 def test_fit_zone_modes_are_refused_for_a_one_day_scenario(tmp_path, capsys):
     from sbdata.cli import main
 
