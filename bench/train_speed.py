@@ -3,11 +3,14 @@ online SAC iteration spent outside updates (collection, evaluation, logging).
 
     python bench/train_speed.py                 # generates sbdata/sb1-summer's schedule and random datasets if missing
     python bench/train_speed.py --updates 500
-    python bench/train_speed.py --only-sac      # SAC in float32 and under bf16 autocast, side by side
+    python bench/train_speed.py --only-sac      # SAC: d3rlpy's batches, array batches, bf16 autocast, side by side
 
 bf16: every update under `torch.autocast("cpu", torch.bfloat16)` (matmuls in bfloat16 on CPUs with
 AVX-512 BF16 / AMX, weights and optimiser state in float32). The trainers do not use it: a speed-up
 counts only once converged costs are shown not to move (issue 14).
+
+Batches: d3rlpy's `sample_transition_batch` builds a Python object per row; the trainers gather the same
+rows from arrays (`sbdata.train.batches.ArrayReplay`, the same bits and draws). Both are timed here.
 
 Batches of 256 from a 50,000-transition buffer (schedule + random), 256x256 networks, as the trainers use.
 """
@@ -22,12 +25,13 @@ import time
 from pathlib import Path
 
 from sbdata.d3rlpy_support import import_d3rlpy
+from sbdata.train.batches import ArrayReplay
 from sbdata.train.common import set_threads
 from sbdata.train.offline import OfflineTrainConfig, build_algo, dataset_buffer
 from sbdata.train.online import SACTrainConfig, train_sac
 
 
-def updates_per_second(algorithm: str, buffer, n: int, bf16: bool = False) -> float:
+def updates_per_second(algorithm: str, buffer, n: int, bf16: bool = False, arrays: bool = True) -> float:
     import contextlib
 
     import torch
@@ -43,14 +47,23 @@ def updates_per_second(algorithm: str, buffer, n: int, bf16: bool = False) -> fl
         algo = build_algo(OfflineTrainConfig(algorithm=algorithm))
         build_scalers_with_transition_picker(algo, buffer)
     algo.build_with_dataset(buffer)
+    batches = ArrayReplay(buffer) if arrays else buffer
     cast = torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
     with cast:
         for _ in range(10):
-            algo.update(buffer.sample_transition_batch(256))
+            algo.update(batches.sample_transition_batch(256))
         t = time.perf_counter()
         for _ in range(n):
-            algo.update(buffer.sample_transition_batch(256))
+            algo.update(batches.sample_transition_batch(256))
         return n / (time.perf_counter() - t)
+
+
+def sampling_ms(batches, n: int = 200) -> float:
+    """Milliseconds per batch of 256."""
+    t = time.perf_counter()
+    for _ in range(n):
+        batches.sample_transition_batch(256)
+    return 1e3 * (time.perf_counter() - t) / n
 
 
 def main() -> None:
@@ -63,11 +76,15 @@ def main() -> None:
     set_threads(1)
     buffer, _ = dataset_buffer(OfflineTrainConfig(dataset="schedule:0.5,random:0.5", total_transitions=50_000))
     print(f"machine: {platform.processor() or platform.machine()}; torch threads 1; batch 256; 256x256 networks")
+    d3rlpy_ms, arrays_ms = sampling_ms(buffer), sampling_ms(ArrayReplay(buffer))
+    print(f"a batch of 256: d3rlpy {d3rlpy_ms:.2f} ms, arrays {arrays_ms:.3f} ms ({d3rlpy_ms / arrays_ms:.0f}x)")
     print("| algorithm | updates/s (sampling included) |")
     print("|---|---|")
+    plain = updates_per_second("sac", buffer, args.updates, arrays=False)
     fp32, bf16 = updates_per_second("sac", buffer, args.updates), updates_per_second("sac", buffer, args.updates, True)
-    print(f"| sac | {fp32:.1f} |")
-    print(f"| sac, bf16 autocast | {bf16:.1f} ({bf16 / fp32:.2f}x) |")
+    print(f"| sac, d3rlpy's batches | {plain:.1f} |")
+    print(f"| sac, array batches (the trainers) | {fp32:.1f} ({fp32 / plain:.2f}x) |")
+    print(f"| sac, array batches, bf16 autocast | {bf16:.1f} ({bf16 / plain:.2f}x) |")
     if args.only_sac:
         return
     for algorithm in ("cql", "iql", "td3bc", "bc"):

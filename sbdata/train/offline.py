@@ -16,6 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.train.batches import ArrayReplay
 from sbdata.train.buffers import load_pieces, parse_mix
 from sbdata.train.common import (
     RunDir,
@@ -128,6 +129,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
     run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})
+    # d3rlpy's own batches, gathered from arrays (CalQL-style returns-to-go need d3rlpy's Transition objects)
+    batches = buffer if algo.need_returns_to_go else ArrayReplay(buffer)
     losses: list[dict] = []
     evals: list[dict] = []
     done = 0
@@ -137,7 +140,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     )
     try:
         for step in range(1, cfg.updates + 1):
-            losses.append(algo.update(buffer.sample_transition_batch(cfg.batch_size)))
+            losses.append(algo.update(batches.sample_transition_batch(cfg.batch_size)))
             done = step
             bar.update(1)
             if step % cfg.eval_every == 0 or step == cfg.updates:

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
 from sbdata.env import SB1Env
+from sbdata.train.batches import ArrayReplay, concat_batches
 from sbdata.train.buffers import check_capacity, load_pieces, parse_mix
 from sbdata.train.common import (
     RunDir,
@@ -136,21 +137,27 @@ def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
                 "needs room for online ones too"
             )
         buffer = KeptDemonstrations(
-            replay_buffer([p.to_d3rlpy() for p in pieces], env=env),
-            replay_buffer([], cfg.buffer_capacity - demos, env=env),
+            ArrayReplay(replay_buffer([p.to_d3rlpy() for p in pieces], env=env)),
+            fifo_buffer(cfg.buffer_capacity - demos, env),
         )
         return buffer, counts
-    buffer = replay_buffer([], cfg.buffer_capacity, env=env)
+    buffer = fifo_buffer(cfg.buffer_capacity, env)
     for p in pieces:
         buffer.append_episode(p.to_d3rlpy())
     return buffer, counts
 
 
+def fifo_buffer(capacity: int, env) -> ArrayReplay:
+    """An empty FIFO replay buffer of `capacity` transitions, sampled from arrays (`sbdata.train.batches`)."""
+    return ArrayReplay(replay_buffer([], capacity, env=env), capacity)
+
+
 class KeptDemonstrations:
     """A replay buffer whose initial demonstrations are never evicted: the demonstrations in one buffer,
     online episodes in a FIFO buffer of the remaining capacity, and batches drawn uniformly over the union
-    (the number from the demonstrations is binomial in their share; draws from numpy's global RNG, like
-    d3rlpy's own buffers, so a checkpoint's RNG state resumes them exactly)."""
+    (the number from the demonstrations is binomial in their share, then the demonstrations' draws, then
+    the online ones; from numpy's global RNG, like d3rlpy's own buffers, so a checkpoint's RNG state resumes
+    them exactly). Both halves are `ArrayReplay`s."""
 
     def __init__(self, demonstrations, online) -> None:
         self.demonstrations, self.online = demonstrations, online
@@ -168,13 +175,11 @@ class KeptDemonstrations:
         self.online.append_episode(episode)
 
     def sample_transition_batch(self, batch_size: int):
-        from d3rlpy.dataset import TransitionMiniBatch
-
         share = self.demonstrations.transition_count / self.transition_count
         k = int(np.random.binomial(batch_size, share))  # noqa: NPY002 - d3rlpy samples from the global RNG too
-        picks = [self.demonstrations.sample_transition() for _ in range(k)]
-        picks += [self.online.sample_transition() for _ in range(batch_size - k)]
-        return TransitionMiniBatch.from_transitions(picks)
+        demonstrations = self.demonstrations.draw(k)
+        online = self.online.draw(batch_size - k)
+        return concat_batches([self.demonstrations.gather(demonstrations), self.online.gather(online)])
 
 
 def collect_episode(env: SB1Env, sac, seed: int, steps: int):
@@ -251,12 +256,12 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
     episodes = [Episode(o, a, r, terminated=t) for o, a, r, t in state["episodes"]]
     kept = state.get("demo_episodes")
     if kept is not None:
-        demos = replay_buffer(episodes[:kept], env=env)
-        buffer = KeptDemonstrations(demos, replay_buffer([], cfg.buffer_capacity - demos.transition_count, env=env))
+        demos = ArrayReplay(replay_buffer(episodes[:kept], env=env))
+        buffer = KeptDemonstrations(demos, fifo_buffer(cfg.buffer_capacity - demos.transition_count, env))
         for e in episodes[kept:]:
             buffer.append_episode(e)
     else:
-        buffer = replay_buffer([], cfg.buffer_capacity, env=env)
+        buffer = fifo_buffer(cfg.buffer_capacity, env)
         for e in episodes:
             buffer.append_episode(e)
     rng = np.random.default_rng()
