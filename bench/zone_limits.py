@@ -13,8 +13,10 @@ For one day-sampling scenario, at full size:
 3. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
    the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
    (`centre_cells`), and a state with 2 or 4 modes per zone (`zone_fit.residual_modes`, from snapshots
-   every hour of the fitting dates' grid runs), each checked in closed loop on every held-out date and
-   on the held-out week (`sb1-<climate>-week`), with its spectral radius.
+   every hour of the fitting dates' grid runs), and the shipped structure fitted on about twice the
+   dates (`dates`: the fitting dates and every other training date; is the fit short of data?), each
+   checked in closed loop on every held-out date and on the held-out week (`sb1-<climate>-week`), with
+   its spectral radius.
 
 `--work` holds recorded grid days and reuses them (the same files `sbdata fit-zone --work` writes for the
 shipped layout), the modes and the fitting dates recorded with them; without it every grid day is
@@ -38,7 +40,7 @@ from sbdata.sim.zone_fit import Trajectory, fit, record
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
-VARIANTS = ("shipped", "windows", "centre", "modes")
+VARIANTS = ("shipped", "windows", "centre", "modes", "dates")
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
 
@@ -52,6 +54,8 @@ def main() -> None:
         default=",".join(VARIANTS),
         help=f"networks of part 3, comma-separated among {', '.join(VARIANTS)} (default: all)",
     )
+    ap.add_argument("--networks-only", action="store_true", help="part 3 only (skip the grid's own checks)")
+    ap.add_argument("--no-week", action="store_true", help="part 3 on the held-out dates only, not the week")
     args = ap.parse_args()
     chosen = args.variants.split(",")
     if unknown := sorted(set(chosen) - set(VARIANTS)):
@@ -91,6 +95,14 @@ def main() -> None:
     result: dict = {"scenario": sc.name, "date": date}
     ref = recorded(date)
     field = fields[dates.index(date)]
+    if not args.networks_only:
+        grid_checks(sc, grid, field, date, ref, compare, result)
+    networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, args.work, result, not args.no_week)
+    print(json.dumps(result, indent=2))
+
+
+def grid_checks(sc, grid, field: np.ndarray, date: str, ref: Trajectory, compare, result: dict) -> None:
+    """Parts 1 and 2: the grid against itself with other seeds, and from its start field flattened."""
     print(f"1. the grid against itself with other shuffle seeds, {date}:", flush=True)
     again = record(grid, sc.date_start_utc(date), field, fit_policies(), STEPS_PER_DAY, seeds=[100, 101, 102, 103])
     result["shuffle_seeds"] = compare("other seeds", again, ref)
@@ -106,24 +118,31 @@ def main() -> None:
     flat_run = record(grid, sc.date_start_utc(date), flat.reshape(field.shape), fit_policies(), STEPS_PER_DAY)
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
+
+def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, result: dict, with_week: bool) -> None:
+    """Part 3: each variant's network, closed loop on the held-out dates and the held-out week."""
+    _, zl = cell_nodes(grid.floorplan)
     print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     week = get_scenario(sc.name.replace("-days", "-week"))
     week_start = week.start_local[:10]
     if "modes" in chosen:
-        modes = fitted_modes(grid, sc, fields, max(MODES), args.work, progress=True)
+        modes = fitted_modes(grid, sc, fields, max(MODES), work, progress=True)
         with_modes = {
-            d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, args.work, progress=True)
-            for d in fit_dates
+            d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, work, progress=True) for d in fit_dates
         }
     result["networks"] = {}
+    more_dates = sorted(set(fit_dates) | set(sc.training_dates()[::2]))
     variants = {
         "shipped": [("shipped", 12, 0, 0)],
         "windows": [("3-hour windows", 36, 0, 0)],
         "centre": [("centre nodes", 12, CENTRE_CELLS, 0)],
         "modes": [(f"{m} modes per zone", 12, 0, m) for m in MODES],
+        "dates": [(f"fitted on {len(more_dates)} training dates", 12, 0, 0)],
     }
-    for label, horizon, centre, n_modes in [v for name in VARIANTS if name in chosen for v in variants[name]]:
-        if n_modes:
+    for name, (label, horizon, centre, n_modes) in [(n, v) for n in VARIANTS if n in chosen for v in variants[n]]:
+        if name == "dates":
+            params = fit(grid, Trajectory.concat([recorded(d) for d in more_dates]), horizon=horizon)
+        elif n_modes:
             keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)
             data = Trajectory.concat([select_modes(with_modes[d], len(zl), keep) for d in fit_dates])
             params = fit(grid, data, horizon=horizon, modes=modes[keep])
@@ -139,8 +158,10 @@ def main() -> None:
                 zone, recorded(d, centre), sc.date_start_utc(d), fields[dates.index(d)], model, STEPS_PER_DAY
             )  # fmt: skip
         ]
-        week_rows = _check_day(zone, recorded(week_start, 0, week.n_steps), week.start_utc,
-                               fields[dates.index(week_start)], model, week.n_steps)  # fmt: skip
+        week_rows = []
+        if with_week:
+            week_rows = _check_day(zone, recorded(week_start, 0, week.n_steps), week.start_utc,
+                                   fields[dates.index(week_start)], model, week.n_steps)  # fmt: skip
         rmse = [r["zone_temp_rmse_k"] for r in rows]
         cost = [abs(r["cost_rel_err"]) for r in rows]
         week_rmse = [r["zone_temp_rmse_k"] for r in week_rows]
@@ -161,11 +182,10 @@ def main() -> None:
             f"modes, spectral radius {radius:.5f}): zone T RMSE mean "
             f"{np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost error| mean {100 * np.mean(cost):.2f}%, "
             f"worst {100 * np.max(cost):.2f}%; {sum(r <= 0.05 for r in rmse)} of {len(rows)} day-policies within "
-            f"0.05 K, {sum(c <= 0.01 for c in cost)} within 1%; "
-            f"held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K",
+            f"0.05 K, {sum(c <= 0.01 for c in cost)} within 1%"
+            + (f"; held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K" if week_rmse else ""),
             flush=True,
         )
-    print(json.dumps(result, indent=2))
 
 
 def leading(per_zone: int, n: int, n_zones: int) -> np.ndarray:
