@@ -47,7 +47,7 @@ def updates_per_second(algorithm: str, buffer, n: int, bf16: bool = False, array
         algo = build_algo(OfflineTrainConfig(algorithm=algorithm))
         build_scalers_with_transition_picker(algo, buffer)
     algo.build_with_dataset(buffer)
-    batches = ArrayReplay(buffer) if arrays else buffer
+    batches = ArrayReplay(buffer.episodes) if arrays else buffer
     cast = torch.autocast("cpu", dtype=torch.bfloat16) if bf16 else contextlib.nullcontext()
     with cast:
         for _ in range(10):
@@ -76,7 +76,7 @@ def main() -> None:
     set_threads(1)
     buffer, _ = dataset_buffer(OfflineTrainConfig(dataset="schedule:0.5,random:0.5", total_transitions=50_000))
     print(f"machine: {platform.processor() or platform.machine()}; torch threads 1; batch 256; 256x256 networks")
-    d3rlpy_ms, arrays_ms = sampling_ms(buffer), sampling_ms(ArrayReplay(buffer))
+    d3rlpy_ms, arrays_ms = sampling_ms(buffer), sampling_ms(ArrayReplay(buffer.episodes))
     print(f"a batch of 256: d3rlpy {d3rlpy_ms:.2f} ms, arrays {arrays_ms:.3f} ms ({d3rlpy_ms / arrays_ms:.0f}x)")
     print("| algorithm | updates/s (sampling included) |")
     print("|---|---|")

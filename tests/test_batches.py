@@ -5,12 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sbdata.d3rlpy_support import replay_buffer
-from sbdata.train import batches as batches_module
+from sbdata.train.batches import FIELDS as ARRAY_FIELDS
 from sbdata.train.batches import ArrayReplay
 from sbdata.train.online import KeptDemonstrations
 
-FIELDS = (*batches_module.FIELDS, "intervals")
+FIELDS = (*ARRAY_FIELDS, "intervals")
 
 
 def episode(rng: np.random.Generator, steps: int, terminated: bool):
@@ -42,8 +41,8 @@ def same_draws(ours, theirs, batch_size: int, seed: int) -> None:
 @pytest.mark.parametrize("capacity", [None, 700])
 def test_batches_equal_d3rlpys_through_fifo_eviction(capacity):
     rng = np.random.default_rng(0)
-    replay = replay_buffer([episode(rng, 150, False)], capacity)
-    ours = ArrayReplay(replay, capacity)
+    ours = ArrayReplay([episode(rng, 150, False)], capacity)
+    replay = ours.replay
     for i in range(8):  # 150 + 8 x ~130 transitions: a 700 FIFO evicts partial episodes
         ours.append_episode(episode(rng, int(rng.integers(60, 200)), terminated=i % 3 == 0))
         assert ours.transition_count == replay.transition_count
@@ -53,8 +52,8 @@ def test_batches_equal_d3rlpys_through_fifo_eviction(capacity):
 
 def test_an_episode_longer_than_the_buffer_keeps_its_last_transitions():
     rng = np.random.default_rng(1)
-    replay = replay_buffer([episode(rng, 10, False)], 100)
-    ours = ArrayReplay(replay, 100)
+    ours = ArrayReplay([episode(rng, 10, False)], 100)
+    replay = ours.replay
     ours.append_episode(episode(rng, 250, True))
     assert ours.transition_count == replay.transition_count == 100
     same_draws(ours.sample_transition_batch, replay.sample_transition_batch, 300, seed=5)
@@ -65,9 +64,9 @@ def test_kept_demonstrations_draw_as_the_transition_by_transition_sampler():
     from d3rlpy.dataset import TransitionMiniBatch
 
     rng = np.random.default_rng(2)
-    demos = replay_buffer([episode(rng, 288, False) for _ in range(3)])
-    online = replay_buffer([episode(rng, 20, False)], 500)
-    kept = KeptDemonstrations(ArrayReplay(demos), ArrayReplay(online, 500))
+    demonstrations = ArrayReplay([episode(rng, 288, False) for _ in range(3)])
+    kept = KeptDemonstrations(demonstrations, ArrayReplay([episode(rng, 20, False)], 500))
+    demos, online = kept.demonstrations.replay, kept.online.replay
     for _ in range(4):
         kept.append_episode(episode(rng, 288, False))
 

@@ -13,24 +13,27 @@ from __future__ import annotations
 
 import numpy as np
 
+from sbdata.d3rlpy_support import replay_buffer
+
 FIELDS = ("observations", "actions", "rewards", "next_observations", "next_actions", "terminals")
 
 
 class ArrayReplay:
-    """A d3rlpy `ReplayBuffer` (FIFO of `capacity` transitions, or infinite with None), sampled from arrays.
+    """A d3rlpy `ReplayBuffer` of `episodes` (FIFO of `capacity` transitions, or infinite with None; an empty
+    one needs `env` for its signatures), sampled from arrays.
 
     Append episodes through `append_episode` only, so that the arrays follow the buffer; `replay` is the
-    d3rlpy buffer itself (its `episodes` are what checkpoints keep).
+    d3rlpy buffer itself (what d3rlpy's builders read; its `episodes` are what checkpoints keep).
     """
 
-    def __init__(self, replay, capacity: int | None = None) -> None:
-        self.replay = replay
+    def __init__(self, episodes: list, capacity: int | None = None, env=None) -> None:
+        self.replay = replay_buffer(episodes, capacity, env=env)
         self.capacity = capacity
         self._data: dict[str, np.ndarray] = {}
         self._head = 0  # ring position of the oldest transition
         self._count = 0
-        buffered = replay.buffer
-        self._add([buffered[i] for i in range(replay.transition_count)])
+        buffered = self.replay.buffer
+        self._add([buffered[i] for i in range(self.replay.transition_count)])
 
     @property
     def transition_count(self) -> int:

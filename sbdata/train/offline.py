@@ -130,7 +130,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     run.keep_metrics(-1)
     run.log({"iteration": 0, "dataset_transitions": buffer.transition_count, "dataset": counts})
     # d3rlpy's own batches, gathered from arrays (CalQL-style returns-to-go need d3rlpy's Transition objects)
-    batches = buffer if algo.need_returns_to_go else ArrayReplay(buffer)
+    batches = buffer if algo.need_returns_to_go else ArrayReplay(buffer.episodes)
     losses: list[dict] = []
     evals: list[dict] = []
     done = 0

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.d3rlpy_support import import_d3rlpy
 from sbdata.env import SB1Env
 from sbdata.train.batches import ArrayReplay, concat_batches
 from sbdata.train.buffers import check_capacity, load_pieces, parse_mix
@@ -137,19 +137,14 @@ def initial_buffer(cfg: SACTrainConfig, env, progress: bool = False):
                 "needs room for online ones too"
             )
         buffer = KeptDemonstrations(
-            ArrayReplay(replay_buffer([p.to_d3rlpy() for p in pieces], env=env)),
-            fifo_buffer(cfg.buffer_capacity - demos, env),
+            ArrayReplay([p.to_d3rlpy() for p in pieces], env=env),
+            ArrayReplay([], cfg.buffer_capacity - demos, env),
         )
         return buffer, counts
-    buffer = fifo_buffer(cfg.buffer_capacity, env)
+    buffer = ArrayReplay([], cfg.buffer_capacity, env)
     for p in pieces:
         buffer.append_episode(p.to_d3rlpy())
     return buffer, counts
-
-
-def fifo_buffer(capacity: int, env) -> ArrayReplay:
-    """An empty FIFO replay buffer of `capacity` transitions, sampled from arrays (`sbdata.train.batches`)."""
-    return ArrayReplay(replay_buffer([], capacity, env=env), capacity)
 
 
 class KeptDemonstrations:
@@ -256,12 +251,12 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
     episodes = [Episode(o, a, r, terminated=t) for o, a, r, t in state["episodes"]]
     kept = state.get("demo_episodes")
     if kept is not None:
-        demos = ArrayReplay(replay_buffer(episodes[:kept], env=env))
-        buffer = KeptDemonstrations(demos, fifo_buffer(cfg.buffer_capacity - demos.transition_count, env))
+        demos = ArrayReplay(episodes[:kept], env=env)
+        buffer = KeptDemonstrations(demos, ArrayReplay([], cfg.buffer_capacity - demos.transition_count, env))
         for e in episodes[kept:]:
             buffer.append_episode(e)
     else:
-        buffer = fifo_buffer(cfg.buffer_capacity, env)
+        buffer = ArrayReplay([], cfg.buffer_capacity, env)
         for e in episodes:
             buffer.append_episode(e)
     rng = np.random.default_rng()
