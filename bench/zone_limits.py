@@ -10,17 +10,23 @@ For one day-sampling scenario, at full size:
    deterministic network is measured against);
 2. the state a node network leaves out: the grid run again from the date's start field with every node's
    cells set to the node's mean, against the grid from the field itself;
-3. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
+3. the grid's sensitivity to its start: every held-out date run again from its start field warmed by
+   `SHIFT_K` everywhere, same shuffle seeds (how far a model that starts 0.02 K off must end up, once the
+   thermostats near their switching points decide differently);
+4. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
    the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
    (`centre_cells`), and a state with 2 or 4 modes per zone (`zone_fit.residual_modes`, from snapshots
-   every hour of the fitting dates' grid runs), and the shipped structure fitted on about twice the
-   dates (`dates`: the fitting dates and every other training date; is the fit short of data?), each
-   checked in closed loop on every held-out date and on the held-out week (`sb1-<climate>-week`), with
-   its spectral radius.
+   every hour of the fitting dates' grid runs), the shipped structure fitted on about twice the
+   dates (`dates`: the fitting dates and every other training date; is the fit short of data?), and
+   fitted with the identification days of `fit_zone.excitation_policies` as well (`excitation`:
+   zones heat independently), each checked in closed loop on every held-out date and on the held-out
+   week (`sb1-<climate>-week`), with its spectral radius, and on the held-out dates once more with the
+   grid's own recorded heat replayed into it (open loop: the network's physics without the thermostats).
 
 `--work` holds recorded grid days and reuses them (the same files `sbdata fit-zone --work` writes for the
 shipped layout), the modes and the fitting dates recorded with them; without it every grid day is
-recorded again (about a minute and a half each: 15 per layout, 16 more for the modes).
+recorded again (about a minute and a half each: 15 per layout, 16 more for the modes, 8 for the
+excitation, 7 for part 3).
 """
 
 from __future__ import annotations
@@ -33,14 +39,23 @@ from pathlib import Path
 
 import numpy as np
 
-from sbdata.fit_zone import POLICY_NAMES, _check_day, fit_policies, fitted_modes, fitting_dates, recorded_with_modes
+from sbdata.fit_zone import (
+    POLICY_NAMES,
+    _check_day,
+    fit_policies,
+    fitted_modes,
+    fitting_dates,
+    recorded_excitation,
+    recorded_with_modes,
+)
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
 from sbdata.sim.zone_fit import Trajectory, fit, record
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
-VARIANTS = ("shipped", "windows", "centre", "modes", "dates")
+VARIANTS = ("shipped", "windows", "centre", "modes", "dates", "excitation")
+SHIFT_K = 0.02  # part 3: the start fields warmed by this much
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
 
@@ -52,10 +67,10 @@ def main() -> None:
     ap.add_argument(
         "--variants",
         default=",".join(VARIANTS),
-        help=f"networks of part 3, comma-separated among {', '.join(VARIANTS)} (default: all)",
+        help=f"networks of part 4, comma-separated among {', '.join(VARIANTS)} (default: all)",
     )
-    ap.add_argument("--networks-only", action="store_true", help="part 3 only (skip the grid's own checks)")
-    ap.add_argument("--no-week", action="store_true", help="part 3 on the held-out dates only, not the week")
+    ap.add_argument("--networks-only", action="store_true", help="part 4 only (skip the grid's own checks)")
+    ap.add_argument("--no-week", action="store_true", help="part 4 on the held-out dates only, not the week")
     args = ap.parse_args()
     chosen = args.variants.split(",")
     if unknown := sorted(set(chosen) - set(VARIANTS)):
@@ -97,6 +112,7 @@ def main() -> None:
     field = fields[dates.index(date)]
     if not args.networks_only:
         grid_checks(sc, grid, field, date, ref, compare, result)
+        start_sensitivity(sc, grid, fields, dates, held, recorded, args.work, compare, result)
     networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, args.work, result, not args.no_week)
     print(json.dumps(result, indent=2))
 
@@ -119,10 +135,40 @@ def grid_checks(sc, grid, field: np.ndarray, date: str, ref: Trajectory, compare
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
 
+def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, result: dict) -> None:
+    """Part 3: every held-out date from its start field warmed by `SHIFT_K`, against the grid from the field."""
+    print(f"3. the grid from its start fields + {SHIFT_K} K, same shuffle seeds, on the {len(held)} held-out dates:")
+    rows = []
+    for d in held:
+        saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-shift{SHIFT_K}.npz"
+        warmer = fields[dates.index(d)] + np.float32(SHIFT_K)
+        shifted = Trajectory.cached(
+            saved, lambda d=d, f=warmer: record(grid, sc.date_start_utc(d), f, fit_policies(), STEPS_PER_DAY)
+        )
+        rows += [{"date": d, "policy": p, **r} for p, r in compare(d, shifted, recorded(d)).items()]
+    rmse, cost = [r["rmse_k"] for r in rows], [abs(r["cost_rel_err"]) for r in rows]
+    result["start_shift"] = {"shift_k": SHIFT_K, "rows": rows}
+    print(
+        f"  zone T RMSE mean {np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost| mean "
+        f"{100 * np.mean(cost):.2f}%, worst {100 * np.max(cost):.2f}%; {sum(r > 0.05 for r in rmse)} of "
+        f"{len(rows)} day-policies beyond 0.05 K"
+    )
+
+
+def replayed_rmse(model: ZoneModel, traj: Trajectory, initial: np.ndarray) -> np.ndarray:
+    """(B,) zone-temperature RMSE (K) of the network run open loop on the grid's recorded heat and weather."""
+    x = model.initial(model.field_to_nodes(initial)[0], traj.heat_w.shape[1])
+    sq = np.zeros(traj.heat_w.shape[1])
+    for k in range(len(traj.heat_w)):
+        x, _, _ = model.advance(x, traj.heat_w[k], traj.outside_k[k])
+        sq += ((model.zone_means(x) - traj.zone_post[k]) ** 2).mean(axis=1)
+    return np.sqrt(sq / len(traj.heat_w))
+
+
 def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, result: dict, with_week: bool) -> None:
-    """Part 3: each variant's network, closed loop on the held-out dates and the held-out week."""
+    """Part 4: each variant's network, closed loop on the held-out dates and the held-out week."""
     _, zl = cell_nodes(grid.floorplan)
-    print(f"3. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
+    print(f"4. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     week = get_scenario(sc.name.replace("-days", "-week"))
     week_start = week.start_local[:10]
     if "modes" in chosen:
@@ -138,10 +184,14 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
         "centre": [("centre nodes", 12, CENTRE_CELLS, 0)],
         "modes": [(f"{m} modes per zone", 12, 0, m) for m in MODES],
         "dates": [(f"fitted on {len(more_dates)} training dates", 12, 0, 0)],
+        "excitation": [("with the excitation days", 12, 0, 0)],
     }
     for name, (label, horizon, centre, n_modes) in [(n, v) for n in VARIANTS if n in chosen for v in variants[n]]:
         if name == "dates":
             params = fit(grid, Trajectory.concat([recorded(d) for d in more_dates]), horizon=horizon)
+        elif name == "excitation":
+            excited = [recorded_excitation(grid, sc, d, fields[dates.index(d)], None, work, True) for d in fit_dates]
+            params = fit(grid, Trajectory.concat([recorded(d) for d in fit_dates] + excited), horizon=horizon)
         elif n_modes:
             keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)
             data = Trajectory.concat([select_modes(with_modes[d], len(zl), keep) for d in fit_dates])
@@ -164,6 +214,7 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
                                    fields[dates.index(week_start)], model, week.n_steps)  # fmt: skip
         rmse = [r["zone_temp_rmse_k"] for r in rows]
         cost = [abs(r["cost_rel_err"]) for r in rows]
+        replayed = np.concatenate([replayed_rmse(model, recorded(d, centre), fields[dates.index(d)]) for d in held])
         week_rmse = [r["zone_temp_rmse_k"] for r in week_rows]
         radius = float(np.abs(np.linalg.eigvals(params.a.toarray())).max())
         result["networks"][label] = {
@@ -174,6 +225,9 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
             "cost_abs_err_mean": float(np.mean(cost)),
             "cost_abs_err_max": float(np.max(cost)),
             "within_goal": [sum(r <= 0.05 for r in rmse), sum(c <= 0.01 for c in cost), len(rows)],
+            "replayed_rmse_mean_k": float(replayed.mean()),
+            "replayed_rmse_max_k": float(replayed.max()),
+            "replayed_within_goal": int((replayed <= 0.05).sum()),
             "week_rmse_k": week_rmse,
             "zones_without_modes": len(params.meta.get("zones_without_modes", [])),
         }
@@ -182,7 +236,8 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
             f"modes, spectral radius {radius:.5f}): zone T RMSE mean "
             f"{np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost error| mean {100 * np.mean(cost):.2f}%, "
             f"worst {100 * np.max(cost):.2f}%; {sum(r <= 0.05 for r in rmse)} of {len(rows)} day-policies within "
-            f"0.05 K, {sum(c <= 0.01 for c in cost)} within 1%"
+            f"0.05 K, {sum(c <= 0.01 for c in cost)} within 1%; the grid's heat replayed: RMSE mean "
+            f"{replayed.mean():.3f} K, worst {replayed.max():.3f} K, {(replayed <= 0.05).sum()} within 0.05 K"
             + (f"; held-out week RMSE {min(week_rmse):.3g}-{max(week_rmse):.3g} K" if week_rmse else ""),
             flush=True,
         )

@@ -242,6 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
         "a second grid run of every fitting date)",
     )
+    fz.add_argument(
+        "--excitation",
+        action="store_true",
+        help="day-sampling scenarios: also fit on every fitting date under identification policies that offset "
+        "each zone's thermostat at random, so neighbouring zones heat independently (a third grid run a date)",
+    )
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     fz.add_argument("--plan-scale", type=_number, metavar="S", help="linear scale of the generated plan (default 1.0)")
     ev = commands.add_parser(
@@ -516,11 +522,13 @@ def fit_zone(args: argparse.Namespace) -> int:
         for sc in sampled:
             weeks = [w for w in SCENARIOS.values() if w.zone_network == sc.name]
             work = Path(args.work) if args.work else None
-            report = run_fit_days(sc, weeks[0] if weeks else None, out, work, modes_per_zone=args.modes)
+            report = run_fit_days(
+                sc, weeks[0] if weeks else None, out, work, modes_per_zone=args.modes, excitation=args.excitation
+            )
             print(json.dumps({k: v for k, v in report.items() if k != "days"}, indent=2))
         return 0
-    if args.modes:
-        raise ValueError("--modes fits day-sampling scenarios (sb1-*-days) only")
+    if args.modes or args.excitation:
+        raise ValueError("--modes and --excitation fit day-sampling scenarios (sb1-*-days) only")
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))
     return 0

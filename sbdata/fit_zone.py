@@ -46,6 +46,30 @@ def fit_policies(seed: int = 0) -> list[RecordPolicy]:
     ]
 
 
+EXCITATION_SPREADS_K = (1.5, 3.0)  # thermostat-sensor offsets of the identification policies, +- K
+EXCITATION_HOURS = 2_000
+
+
+def excitation_policies(n_zones: int, seed: int = 1) -> list[RecordPolicy]:
+    """Identification policies, one per `EXCITATION_SPREADS_K`: random supply setpoints held for an hour (as
+    random-hourly) and, per zone, a random thermostat-sensor offset held for an hour, uniform in +-spread K.
+
+    Under building-wide setpoints neighbouring zones heat in lockstep, so a fit cannot tell the heat a zone
+    gets from its own VAV from the heat its neighbours pass it; with these, neighbours heat independently.
+    """
+    rng = np.random.default_rng(seed)
+    policies = []
+    for spread in EXCITATION_SPREADS_K:
+        hourly = rng.uniform([310.0, 285.0], [355.0, 300.0], size=(EXCITATION_HOURS, 2))
+        offsets = rng.uniform(-spread, spread, size=(EXCITATION_HOURS, n_zones))
+
+        def excite(t: np.ndarray, k: int, hourly=hourly, offsets=offsets) -> tuple[np.ndarray, ...]:
+            return hourly[k // 12, :1].copy(), hourly[k // 12, 1:].copy(), offsets[k // 12]
+
+        policies.append(excite)
+    return policies
+
+
 def closed_loop(
     building: Building, start_utc: float, initial, policies: list[RecordPolicy], n_steps: int
 ) -> dict[str, np.ndarray]:
@@ -215,13 +239,31 @@ def recorded_with_modes(grid: Building, scenario: Scenario, date: str, field: np
     )
 
 
+def recorded_excitation(grid: Building, scenario: Scenario, date: str, field: np.ndarray, modes: sp.csr_matrix | None,
+                        work_dir: Path | None, progress: bool = False) -> Trajectory:  # fmt: skip
+    """One date's grid day under the `excitation_policies` side by side (with `modes` in the state if given;
+    cached in work_dir)."""
+    tag = "" if modes is None else f"-modes{modes.shape[0] // grid.n_zones}"
+    saved = (
+        None
+        if work_dir is None
+        else work_dir / f"grid-{scenario.reset_key()}-{date}-{STEPS_PER_DAY}{tag}-excitation.npz"
+    )
+    start = scenario.date_start_utc(date)
+    policies = excitation_policies(grid.n_zones)
+    return Trajectory.cached(
+        saved, lambda: record(grid, start, field, policies, STEPS_PER_DAY, progress=progress, modes=modes)
+    )
+
+
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
-                 progress: bool = True, modes_per_zone: int = 0) -> dict:  # fmt: skip
+                 progress: bool = True, modes_per_zone: int = 0, excitation: bool = False) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
     the grid on every held-out date and, with `week`, on the whole week after them (held out).
 
     modes_per_zone > 0: the state carries that many modes a zone (`fitted_modes`), which takes a second
-    grid run of every fitting date, for the snapshots."""
+    grid run of every fitting date, for the snapshots. excitation: every fitting date is recorded once more
+    under the `excitation_policies` and fitted with the rest (the checks use the fitting policies only)."""
     from sbdata.scenarios import grid_run_fields
 
     clock = time.perf_counter()
@@ -238,13 +280,19 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
         )
 
     meta = {"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"}
+    modes = None
     if modes_per_zone:
         modes = fitted_modes(grid, scenario, fields, modes_per_zone, work_dir, progress)
         data = [recorded_with_modes(grid, scenario, d, fields[dates.index(d)], modes, work_dir, progress)
                 for d in fit_dates]  # fmt: skip
-        params = fit(grid, Trajectory.concat(data), meta=meta | {"modes_per_zone": modes_per_zone}, modes=modes)
+        meta["modes_per_zone"] = modes_per_zone
     else:
-        params = fit(grid, Trajectory.concat([recorded(d) for d in fit_dates]), meta=meta)
+        data = [recorded(d) for d in fit_dates]
+    if excitation:
+        data += [recorded_excitation(grid, scenario, d, fields[dates.index(d)], modes, work_dir, progress)
+                 for d in fit_dates]  # fmt: skip
+        meta["excitation_spreads_k"] = list(EXCITATION_SPREADS_K)
+    params = fit(grid, Trajectory.concat(data), meta=meta, modes=modes)
     name = scenario.network_name()
     (out_dir / "zone").mkdir(parents=True, exist_ok=True)
     (out_dir / "reset").mkdir(parents=True, exist_ok=True)
@@ -253,7 +301,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     np.savez_compressed(out_dir / "reset" / f"{scenario.reset_key()}.npz", nodes=model.field_to_nodes(fields))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
-              "modes_per_zone": modes_per_zone,
+              "modes_per_zone": modes_per_zone, "excitation": excitation,
               "zones_without_modes": params.meta.get("zones_without_modes", []), "days": []}  # fmt: skip
     for date in fit_dates + scenario.held_out_dates():
         rows = _check_day(zone_building, recorded(date), scenario.date_start_utc(date), fields[dates.index(date)],

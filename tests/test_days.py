@@ -195,6 +195,23 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     assert all(np.isfinite(d["zone_temp_rmse_k"]) for d in report["days"])
 
 
+def test_fit_across_days_with_excitation_fits_on_the_identification_days_too(tiny_days, tmp_path):
+    """`sbdata fit-zone --excitation`: each fitting date is recorded under the excitation policies as well."""
+    from sbdata.fit_zone import EXCITATION_SPREADS_K, run_fit_days
+    from sbdata.sim.zone_model import ZoneParams
+
+    work = tmp_path / "work"
+    report = run_fit_days(tiny_days, None, tmp_path, work_dir=work, progress=False, excitation=True)
+    params = ZoneParams.load(tmp_path / report["network"])
+    assert report["excitation"] and params.meta["excitation_spreads_k"] == list(EXCITATION_SPREADS_K)
+    assert len(list(work.glob("*-excitation.npz"))) == len(report["fit_dates"])
+    assert np.abs(np.linalg.eigvals(params.a.toarray())).max() <= 1.0 + 1e-9
+    assert {d["policy"] for d in report["days"]} == {"schedule", "min-action", "max-action", "random-hourly"}
+    plain = run_fit_days(tiny_days, None, tmp_path / "plain", work_dir=work, progress=False)
+    assert ZoneParams.load(tmp_path / "plain" / plain["network"]).a.nnz and not plain["excitation"]
+    assert not np.allclose(ZoneParams.load(tmp_path / "plain" / plain["network"]).a.toarray(), params.a.toarray())
+
+
 def test_more_modes_than_the_snapshots_allow_are_refused_before_any_grid_run(tiny_days, tmp_path):
     from sbdata.fit_zone import run_fit_days
 
@@ -204,11 +221,12 @@ def test_more_modes_than_the_snapshots_allow_are_refused_before_any_grid_run(tin
     assert not (tmp_path / "out").exists() and not (tmp_path / "work").exists()
 
 
-def test_fit_zone_modes_are_refused_for_a_one_day_scenario(tmp_path, capsys):
+@pytest.mark.parametrize("flag", [["--modes", "2"], ["--excitation"]])
+def test_fit_zone_modes_and_excitation_are_refused_for_a_one_day_scenario(flag, tmp_path, capsys):
     from sbdata.cli import main
 
     with pytest.raises(SystemExit) as exit_:
-        main(["fit-zone", "sb1-summer", "--modes", "2", "--out", str(tmp_path / "out")])
+        main(["fit-zone", "sb1-summer", *flag, "--out", str(tmp_path / "out")])
     assert exit_.value.code == 2
-    assert "--modes fits day-sampling scenarios" in capsys.readouterr().err
+    assert "--modes and --excitation fit day-sampling scenarios" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()

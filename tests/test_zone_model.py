@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sbdata.fit_zone import closed_loop, fit_policies
+from sbdata.fit_zone import EXCITATION_SPREADS_K, closed_loop, excitation_policies, fit_policies
 from sbdata.scenarios import build, get_scenario
 from sbdata.sim.plan_generator import generate_sb1_plan
 from sbdata.sim.simulator import make_building
@@ -228,3 +228,46 @@ def test_fit_refuses_trajectories_recorded_without_the_modes(fitted, with_modes)
     modes, _, _ = with_modes
     with pytest.raises(ValueError, match="record them with the same layout"):
         fit(grid, plain_data, modes=modes)
+
+
+def test_thermostat_offsets_make_a_zone_heat_on_its_own_and_zero_offsets_change_nothing():
+    """`record` policies with a third entry bias their thermostats' sensors: neighbours heat independently."""
+    sc = get_scenario("sb1-summer", **TINY)
+    grid = build(sc, fidelity="grid")
+    start = sc.start_utc + 4 * 3600
+    z = grid.n_zones
+    plain = fit_policies()[0]
+    colder = np.zeros(z)
+    colder[5] = -3.0  # zone 5's thermostat reads 3 K low: it asks for heat its neighbours do not
+
+    def zero(t, k):
+        return (*plain(t, k), np.zeros(z))
+
+    def biased(t, k):
+        return (*plain(t, k), colder)
+
+    base = record(grid, start, 294.0, [plain, plain], 24)
+    same = record(grid, start, 294.0, [plain, zero], 24)
+    other = record(grid, start, 294.0, [plain, biased], 24)
+    for f in Trajectory.fields():
+        np.testing.assert_array_equal(getattr(base, f), getattr(same, f))
+    heat = other.heat_w[:, 1] - other.heat_w[:, 0]
+    assert heat[:, 5].sum() > 0.0  # the biased zone got more heat
+    assert np.abs(heat[:, np.arange(z) != 5]).max() < np.abs(heat[:, 5]).max()
+    assert other.zone_post[-1, 1, 5] > other.zone_post[-1, 0, 5]  # and is warmer for it
+
+
+def test_excitation_policies_offset_every_zone_within_their_spread_hour_by_hour():
+    z = 126
+    policies = excitation_policies(z)
+    assert len(policies) == len(EXCITATION_SPREADS_K)
+    t = np.zeros(1)
+    for policy, spread in zip(policies, EXCITATION_SPREADS_K, strict=True):
+        water, air, off = policy(t, 0)
+        assert water.shape == air.shape == (1,) and off.shape == (z,)
+        assert 310.0 <= water[0] <= 355.0 and 285.0 <= air[0] <= 300.0
+        assert np.abs(off).max() <= spread and off.std() > spread / 3
+        np.testing.assert_array_equal(policy(t, 11)[2], off)  # held for the hour
+        assert not np.array_equal(policy(t, 12)[2], off)
+    again = excitation_policies(z)
+    np.testing.assert_array_equal(again[1](t, 40)[2], policies[1](t, 40)[2])

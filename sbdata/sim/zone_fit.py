@@ -47,8 +47,9 @@ from sbdata.sim.zone_model import (
     zone_adjacency,
 )
 
-# A policy for recording: (UTC times (B,), step index) -> native (water_k, air_k), each (B,).
-RecordPolicy = Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray]]
+# A policy for recording: (UTC times (B,), step index) -> native (water_k, air_k), each (B,), and optionally a
+# third entry, (Z,) offsets (K) added to the zone temperatures its thermostats read (see `record`).
+RecordPolicy = Callable[[np.ndarray, int], tuple[np.ndarray, ...]]
 
 
 @dataclass
@@ -102,6 +103,11 @@ def record(
 
     modes: the state's modes (`residual_modes`), recorded after the nodes. snapshot(k, fields): called
     with the (B, H*W) float32 fields before step k and, with k = n_steps, after the last.
+
+    A policy that returns a third entry biases its building's thermostat sensors by those (Z,) offsets (K)
+    for the step: the thermostats and VAVs act on the biased zone temperatures, and the grid gets the heat
+    they decide. That lets neighbouring zones heat independently, which building-wide setpoints never do
+    (identification only: `sbdata.fit_zone.excitation_policies`).
     """
     if building.fidelity != "grid":
         raise ValueError("record() needs a grid-fidelity building")
@@ -118,6 +124,12 @@ def record(
         actions = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
         water = np.concatenate([np.atleast_1d(a[0]) for a in actions]).astype(np.float64)
         air = np.concatenate([np.atleast_1d(a[1]) for a in actions]).astype(np.float64)
+        if any(len(a) > 2 for a in actions):
+            bias = np.zeros_like(state.zone_temp)
+            for i, a in enumerate(actions):
+                if len(a) > 2:
+                    bias[i] = a[2]
+            state.zone_temp = state.zone_temp + bias  # the step sets it to the true zone means again
         if snapshot is not None:
             snapshot(k, state.temp.reshape(b, -1))
         before = nodes()
