@@ -11,7 +11,7 @@ For one day-sampling scenario, at full size:
 2. the state a node network leaves out: the grid run again from the date's start field with every node's
    cells set to the node's mean, against the grid from the field itself;
 3. the grid's sensitivity to its start: every held-out date run again from its start field warmed by
-   `SHIFT_K` everywhere, same shuffle seeds (how far a model that starts 0.02 K off must end up, once the
+   `--shift` K (0.02) everywhere, same shuffle seeds (how far a model that starts 0.02 K off must end up, once the
    thermostats near their switching points decide differently);
 4. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
    the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
@@ -55,7 +55,7 @@ from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
 VARIANTS = ("shipped", "windows", "centre", "modes", "dates", "excitation")
-SHIFT_K = 0.02  # part 3: the start fields warmed by this much
+SHIFT_K = 0.02  # part 3: the start fields warmed by this much (default)
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
 
@@ -69,6 +69,7 @@ def main() -> None:
         default=",".join(VARIANTS),
         help=f"networks of part 4, comma-separated among {', '.join(VARIANTS)} (default: all)",
     )
+    ap.add_argument("--shift", type=float, default=SHIFT_K, help="part 3: K added to every start field")
     ap.add_argument("--networks-only", action="store_true", help="part 4 only (skip the grid's own checks)")
     ap.add_argument("--no-week", action="store_true", help="part 4 on the held-out dates only, not the week")
     args = ap.parse_args()
@@ -112,7 +113,7 @@ def main() -> None:
     field = fields[dates.index(date)]
     if not args.networks_only:
         grid_checks(sc, grid, field, date, ref, compare, result)
-        start_sensitivity(sc, grid, fields, dates, held, recorded, args.work, compare, result)
+        start_sensitivity(sc, grid, fields, dates, held, recorded, args.work, compare, result, args.shift)
     networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, args.work, result, not args.no_week)
     print(json.dumps(result, indent=2))
 
@@ -135,19 +136,19 @@ def grid_checks(sc, grid, field: np.ndarray, date: str, ref: Trajectory, compare
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
 
-def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, result: dict) -> None:
-    """Part 3: every held-out date from its start field warmed by `SHIFT_K`, against the grid from the field."""
-    print(f"3. the grid from its start fields + {SHIFT_K} K, same shuffle seeds, on the {len(held)} held-out dates:")
+def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, result: dict, shift: float) -> None:
+    """Part 3: every held-out date from its start field warmed by `shift` K, against the grid from the field."""
+    print(f"3. the grid from its start fields + {shift} K, same shuffle seeds, on the {len(held)} held-out dates:")
     rows = []
     for d in held:
-        saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-shift{SHIFT_K}.npz"
-        warmer = fields[dates.index(d)] + np.float32(SHIFT_K)
+        saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-shift{shift}.npz"
+        warmer = fields[dates.index(d)] + np.float32(shift)
         shifted = Trajectory.cached(
             saved, lambda d=d, f=warmer: record(grid, sc.date_start_utc(d), f, fit_policies(), STEPS_PER_DAY)
         )
         rows += [{"date": d, "policy": p, **r} for p, r in compare(d, shifted, recorded(d)).items()]
     rmse, cost = [r["rmse_k"] for r in rows], [abs(r["cost_rel_err"]) for r in rows]
-    result["start_shift"] = {"shift_k": SHIFT_K, "rows": rows}
+    result["start_shift"] = {"shift_k": shift, "rows": rows}
     print(
         f"  zone T RMSE mean {np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost| mean "
         f"{100 * np.mean(cost):.2f}%, worst {100 * np.max(cost):.2f}%; {sum(r > 0.05 for r in rmse)} of "
