@@ -45,8 +45,7 @@ from sbdata.fit_zone import (
     fit_policies,
     fitted_modes,
     fitting_dates,
-    recorded_excitation,
-    recorded_with_modes,
+    recorded_date,
 )
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
@@ -175,7 +174,7 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
     if "modes" in chosen:
         modes = fitted_modes(grid, sc, fields, max(MODES), work, progress=True)
         with_modes = {
-            d: recorded_with_modes(grid, sc, d, fields[dates.index(d)], modes, work, progress=True) for d in fit_dates
+            d: recorded_date(grid, sc, d, fields[dates.index(d)], work, modes, progress=True) for d in fit_dates
         }
     result["networks"] = {}
     more_dates = sorted(set(fit_dates) | set(sc.training_dates()[::2]))
@@ -191,7 +190,10 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
         if name == "dates":
             params = fit(grid, Trajectory.concat([recorded(d) for d in more_dates]), horizon=horizon)
         elif name == "excitation":
-            excited = [recorded_excitation(grid, sc, d, fields[dates.index(d)], None, work, True) for d in fit_dates]
+            excited = [
+                recorded_date(grid, sc, d, fields[dates.index(d)], work, excitation=True, progress=True)
+                for d in fit_dates
+            ]
             params = fit(grid, Trajectory.concat([recorded(d) for d in fit_dates] + excited), horizon=horizon)
         elif n_modes:
             keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)

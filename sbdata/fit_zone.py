@@ -47,7 +47,7 @@ def fit_policies(seed: int = 0) -> list[RecordPolicy]:
 
 
 EXCITATION_SPREADS_K = (1.5, 3.0)  # thermostat-sensor offsets of the identification policies, +- K
-EXCITATION_HOURS = 2_000
+EXCITATION_HOURS = 2_000  # hours of draws: runs of up to 83 days
 
 
 def excitation_policies(n_zones: int, seed: int = 1) -> list[RecordPolicy]:
@@ -227,32 +227,17 @@ def fitted_modes(grid: Building, scenario: Scenario, fields: np.ndarray, per_zon
     return modes
 
 
-def recorded_with_modes(grid: Building, scenario: Scenario, date: str, field: np.ndarray, modes: sp.csr_matrix,
-                        work_dir: Path | None, progress: bool = False) -> Trajectory:  # fmt: skip
-    """One date's grid day under the fitting policies, its state with `modes` (cached in work_dir)."""
-    per_zone = modes.shape[0] // grid.n_zones
-    name = f"grid-{scenario.reset_key()}-{date}-{STEPS_PER_DAY}-modes{per_zone}.npz"
-    saved = None if work_dir is None else work_dir / name
+def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarray, work_dir: Path | None,
+                  modes: sp.csr_matrix | None = None, excitation: bool = False, n_steps: int = STEPS_PER_DAY,
+                  progress: bool = False) -> Trajectory:  # fmt: skip
+    """One date's grid run of `n_steps` from `field` under the fitting policies side by side, or the
+    `excitation_policies` with `excitation`; the state carries `modes` if given. Cached in work_dir."""
+    tag = ("" if modes is None else f"-modes{modes.shape[0] // grid.n_zones}") + ("-excitation" if excitation else "")
+    saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}{tag}.npz"
+    policies = excitation_policies(grid.n_zones) if excitation else fit_policies()
     start = scenario.date_start_utc(date)
     return Trajectory.cached(
-        saved, lambda: record(grid, start, field, fit_policies(), STEPS_PER_DAY, progress=progress, modes=modes)
-    )
-
-
-def recorded_excitation(grid: Building, scenario: Scenario, date: str, field: np.ndarray, modes: sp.csr_matrix | None,
-                        work_dir: Path | None, progress: bool = False) -> Trajectory:  # fmt: skip
-    """One date's grid day under the `excitation_policies` side by side (with `modes` in the state if given;
-    cached in work_dir)."""
-    tag = "" if modes is None else f"-modes{modes.shape[0] // grid.n_zones}"
-    saved = (
-        None
-        if work_dir is None
-        else work_dir / f"grid-{scenario.reset_key()}-{date}-{STEPS_PER_DAY}{tag}-excitation.npz"
-    )
-    start = scenario.date_start_utc(date)
-    policies = excitation_policies(grid.n_zones)
-    return Trajectory.cached(
-        saved, lambda: record(grid, start, field, policies, STEPS_PER_DAY, progress=progress, modes=modes)
+        saved, lambda: record(grid, start, field, policies, n_steps, progress=progress, modes=modes)
     )
 
 
@@ -272,25 +257,18 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     dates = scenario.run_dates()
     fit_dates = fitting_dates(scenario)
 
-    def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
-        saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}.npz"
-        start = scenario.date_start_utc(date)
-        return Trajectory.cached(
-            saved, lambda: record(grid, start, fields[dates.index(date)], fit_policies(), n_steps, progress=progress)
-        )
+    def recorded(date: str, n_steps: int = STEPS_PER_DAY, **kw) -> Trajectory:
+        return recorded_date(grid, scenario, date, fields[dates.index(date)], work_dir, n_steps=n_steps,
+                             progress=progress, **kw)  # fmt: skip
 
     meta = {"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"}
     modes = None
     if modes_per_zone:
         modes = fitted_modes(grid, scenario, fields, modes_per_zone, work_dir, progress)
-        data = [recorded_with_modes(grid, scenario, d, fields[dates.index(d)], modes, work_dir, progress)
-                for d in fit_dates]  # fmt: skip
         meta["modes_per_zone"] = modes_per_zone
-    else:
-        data = [recorded(d) for d in fit_dates]
+    data = [recorded(d, modes=modes) for d in fit_dates]
     if excitation:
-        data += [recorded_excitation(grid, scenario, d, fields[dates.index(d)], modes, work_dir, progress)
-                 for d in fit_dates]  # fmt: skip
+        data += [recorded(d, modes=modes, excitation=True) for d in fit_dates]
         meta["excitation_spreads_k"] = list(EXCITATION_SPREADS_K)
     params = fit(grid, Trajectory.concat(data), meta=meta, modes=modes)
     name = scenario.network_name()
