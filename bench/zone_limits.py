@@ -19,14 +19,15 @@ For one day-sampling scenario, at full size:
    every hour of the fitting dates' grid runs), the shipped structure fitted on about twice the
    dates (`dates`: the fitting dates and every other training date; is the fit short of data?), and
    fitted with the identification days of `fit_zone.excitation_policies` as well (`excitation`:
-   zones heat independently), each checked in closed loop on every held-out date and on the held-out
+   zones heat independently), and both together (`modes-excitation`: 2 modes a zone, fitted on the
+   fitting and the identification days), each checked in closed loop on every held-out date and on the held-out
    week (`sb1-<climate>-week`), with its spectral radius, and on the held-out dates once more with the
    grid's own recorded heat replayed into it (open loop: the network's physics without the thermostats).
 
 `--work` holds recorded grid days and reuses them (the same files `sbdata fit-zone --work` writes for the
 shipped layout), the modes and the fitting dates recorded with them; without it every grid day is
 recorded again (about a minute and a half each: 15 per layout, 16 more for the modes, 8 for the
-excitation, 7 for part 3).
+excitation, 8 more for both, 7 for part 3).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from sbdata.sim.zone_fit import Trajectory, fit, record
 from sbdata.sim.zone_model import AIR_LAYERS, ZoneModel, cell_nodes, node_means
 
 CENTRE_CELLS = 10
-VARIANTS = ("shipped", "windows", "centre", "modes", "dates", "excitation")
+VARIANTS = ("shipped", "windows", "centre", "modes", "dates", "excitation", "modes-excitation")
 SHIFT_K = 0.02  # part 3: the start fields warmed by this much (default)
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
@@ -171,7 +172,7 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
     print(f"4. networks fitted on {len(fit_dates)} dates, closed loop on the {len(held)} held-out dates:", flush=True)
     week = get_scenario(sc.name.replace("-days", "-week"))
     week_start = week.start_local[:10]
-    if "modes" in chosen:
+    if {"modes", "modes-excitation"} & set(chosen):
         modes = fitted_modes(grid, sc, fields, max(MODES), work, progress=True)
         with_modes = {
             d: recorded_date(grid, sc, d, fields[dates.index(d)], work, modes, progress=True) for d in fit_dates
@@ -185,6 +186,7 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
         "modes": [(f"{m} modes per zone", 12, 0, m) for m in MODES],
         "dates": [(f"fitted on {len(more_dates)} training dates", 12, 0, 0)],
         "excitation": [("with the excitation days", 12, 0, 0)],
+        "modes-excitation": [(f"{MODES[0]} modes per zone, with the excitation days", 12, 0, MODES[0])],
     }
     for name, (label, horizon, centre, n_modes) in [(n, v) for n in VARIANTS if n in chosen for v in variants[n]]:
         if name == "dates":
@@ -197,7 +199,13 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
             params = fit(grid, Trajectory.concat([recorded(d) for d in fit_dates] + excited), horizon=horizon)
         elif n_modes:
             keep = leading(modes.shape[0] // grid.n_zones, n_modes, grid.n_zones)
-            data = Trajectory.concat([select_modes(with_modes[d], len(zl), keep) for d in fit_dates])
+            days = [with_modes[d] for d in fit_dates]
+            if name == "modes-excitation":
+                days += [
+                    recorded_date(grid, sc, d, fields[dates.index(d)], work, modes, excitation=True, progress=True)
+                    for d in fit_dates
+                ]
+            data = Trajectory.concat([select_modes(t, len(zl), keep) for t in days])
             params = fit(grid, data, horizon=horizon, modes=modes[keep])
         else:
             data = Trajectory.concat([recorded(d, centre) for d in fit_dates])
