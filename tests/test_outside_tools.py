@@ -24,12 +24,6 @@ sb3 = pytest.importorskip(
 )
 
 
-@pytest.fixture(autouse=True)
-def sb3_logdir(tmp_path, monkeypatch):
-    """SB3's learn() makes a log folder, by default /tmp/SB3-<time> (left behind): keep it in tmp_path."""
-    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3"))
-
-
 def test_render_mode_and_rgb_frames(tiny_env):
     env = gym.make("sbdata/SB1-v0", render_mode=None, **TINY)
     env.reset(seed=1)
