@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import time
 from pathlib import Path
 
 import numpy as np
@@ -86,17 +85,8 @@ def main() -> None:
     fit_dates = fitting_dates(sc)
 
     def recorded(d: str, centre_cells: int = 0, n_steps: int = STEPS_PER_DAY) -> Trajectory:
-        tag = "" if centre_cells == 0 else f"-centre{centre_cells}"
-        saved = None if args.work is None else args.work / f"grid-{sc.reset_key()}-{d}-{n_steps}{tag}.npz"
-
-        def make() -> Trajectory:
-            t = time.perf_counter()
-            traj = record(grid, sc.date_start_utc(d), fields[dates.index(d)], fit_policies(), n_steps,
-                          centre_cells=centre_cells)  # fmt: skip
-            print(f"  recorded {d} (centre_cells {centre_cells}) in {time.perf_counter() - t:.0f} s", flush=True)
-            return traj
-
-        return Trajectory.cached(saved, make)
+        return recorded_date(grid, sc, d, fields[dates.index(d)], args.work, n_steps=n_steps, progress=True,
+                             centre_cells=centre_cells)  # fmt: skip
 
     def compare(label: str, other: Trajectory, ref: Trajectory) -> dict:
         e = other.zone_post - ref.zone_post

@@ -229,15 +229,23 @@ def fitted_modes(grid: Building, scenario: Scenario, fields: np.ndarray, per_zon
 
 def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarray, work_dir: Path | None,
                   modes: sp.csr_matrix | None = None, excitation: bool = False, n_steps: int = STEPS_PER_DAY,
-                  progress: bool = False) -> Trajectory:  # fmt: skip
+                  progress: bool = False, centre_cells: int = 0) -> Trajectory:  # fmt: skip
     """One date's grid run of `n_steps` from `field` under the fitting policies side by side, or the
-    `excitation_policies` with `excitation`; the state carries `modes` if given. Cached in work_dir."""
-    tag = ("" if modes is None else f"-modes{modes.shape[0] // grid.n_zones}") + ("-excitation" if excitation else "")
+    `excitation_policies` with `excitation`; the state carries `modes` if given, and nodes laid out with
+    `centre_cells` (`zone_model.cell_nodes`). Cached in work_dir."""
+    tag = (
+        ("" if centre_cells == 0 else f"-centre{centre_cells}")
+        + ("" if modes is None else f"-modes{modes.shape[0] // grid.n_zones}")
+        + ("-excitation" if excitation else "")
+    )
     saved = None if work_dir is None else work_dir / f"grid-{scenario.reset_key()}-{date}-{n_steps}{tag}.npz"
     policies = excitation_policies(grid.n_zones) if excitation else fit_policies()
     start = scenario.date_start_utc(date)
     return Trajectory.cached(
-        saved, lambda: record(grid, start, field, policies, n_steps, progress=progress, modes=modes)
+        saved,
+        lambda: record(
+            grid, start, field, policies, n_steps, progress=progress, modes=modes, centre_cells=centre_cells
+        ),
     )
 
 

@@ -14,10 +14,12 @@ WEATHER_CSV = WEATHER_DIR / "local_weather_moffett_field_20230701_20231122.csv"
 SB1_START_UTC = 1688626800.0  # 2023-07-06 07:00 UTC = 00:00 PDT, Thursday
 
 
-@pytest.fixture(autouse=True)
-def sb3_logdir(tmp_path, monkeypatch) -> None:
-    """SB3's learn() makes a log folder, by default /tmp/SB3-<time>, and leaves it: keep it in tmp_path."""
-    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3"))
+@pytest.fixture(autouse=True, scope="session")
+def sb3_logdir(tmp_path_factory):
+    """SB3's learn() makes a log folder, by default /tmp/SB3-<time>, and leaves it: one in pytest's tmp instead."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3")))
+        yield
 
 
 @pytest.fixture(scope="session")
