@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Copy a running study's finished records into a tracked folder and commit them, every few minutes, so
-# that no finished run is lost if work stops. Commits only that folder (git commit --only).
+# that no finished run is lost if work stops, with the runs' training times beside it (train_times.csv,
+# from bench/train_times.py). Commits only those (git commit --only); needs the project's python.
 #
 #     bench/commit_records.sh RESULTS_DIR TRACKED_DIR [INTERVAL_S]
 #     bench/commit_records.sh /work/study/runs/study-converged eval/converged/records 600
@@ -20,8 +21,11 @@ while true; do
         if ! cmp -s "$f" "$tracked/$name"; then cp "$f" "$tracked/$name.tmp" && mv "$tracked/$name.tmp" "$tracked/$name"; new=$((new + 1)); fi
     done
     if [ "$new" -gt 0 ]; then
+        # each finished run's training time, summed over every process it ran in (bench/train_times.py)
+        times="$(dirname "$tracked")/train_times.csv"
+        python bench/train_times.py "$results" "$times" || times=$tracked
         for attempt in 1 2 3 4 5; do
-            git add -- "$tracked" && git commit -q -m "$(basename "$(dirname "$tracked")"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)" --only -- "$tracked" && break
+            git add -- "$tracked" "$times" && git commit -q -m "$(basename "$(dirname "$tracked")"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)" --only -- "$tracked" "$times" && break
             sleep 5
         done
     fi

@@ -1,0 +1,52 @@
+"""Training time per run of a study, summed from each run's metrics.jsonl, as a CSV.
+
+    python bench/train_times.py /work/study/runs/study-converged eval/converged/train_times.csv
+
+A run's training time is the sum of its iterations' collect, update and evaluation seconds, so a run
+that resumed from a checkpoint counts every process it ran in (its record's `wall_time_s` counts the
+last one only, and records written before `train_time_s` existed carry no total). Only runs with a
+record (finished runs) are listed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+PARTS = ("collect_s", "update_s", "eval_s")
+
+
+def run_times(run_dir: Path) -> dict:
+    """Seconds a run spent collecting, updating and evaluating, over every iteration it logged."""
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line]
+    sums = {p: sum(r.get(p, 0.0) for r in rows) for p in PARTS}
+    return {"iterations": max((r.get("iteration", 0) for r in rows), default=0), **sums,
+            "train_time_s": sum(sums.values())}  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("results", type=Path, help="a study's --out folder (holds runs/ and records/)")
+    ap.add_argument("out", type=Path, help="CSV to write")
+    args = ap.parse_args()
+    if not (args.results / "records").is_dir():
+        raise SystemExit(f"{args.results} holds no records/ folder: not a study's --out folder")
+    ids = sorted(p.stem for p in (args.results / "records").glob("*.json") if not p.name.endswith(".failed.json"))
+    rows = [
+        {"run_id": i, **run_times(args.results / "runs" / i)}
+        for i in ids
+        if (args.results / "runs" / i / "metrics.jsonl").exists()
+    ]
+    tmp = args.out.with_suffix(".tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=["run_id", "iterations", *PARTS, "train_time_s"])
+        w.writeheader()
+        w.writerows({k: (round(v, 1) if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
+    tmp.replace(args.out)
+    print(f"{len(rows)} runs of {len(ids)} records -> {args.out}")
+
+
+if __name__ == "__main__":
+    main()
