@@ -407,6 +407,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullLocator
 
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -517,6 +518,10 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
             ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
             ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
             ax.set_xscale("symlog", linthresh=1000)
+            shown = sorted({_demonstrations(e) for e in demo})  # label the sizes run, not symlog's decades
+            ax.set_xticks(shown, [f"{n:,}" for n in shown])
+            ax.margins(x=0.06)
+            ax.xaxis.set_minor_locator(NullLocator())
             ax.set_xlabel("schedule demonstrations in the initial buffer (transitions)")
             ax.set_ylabel("converged cost ($, mean ± 95% CI)")
             ax.set_title(f"{scenario}: converged cost against the demonstrations")
