@@ -427,8 +427,8 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
         ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
         ax.set_xticks(range(len(es)), names, rotation=30, ha="right", fontsize=7)
         ax.set_ylabel("converged daily cost ($)")
-        lo = min(means + [floor]) - 0.5
-        ax.set_ylim(lo, max(means + [sched]) + 0.5)
+        lo = min([m - e for m, e in zip(means, errs, strict=True)] + [floor]) - 0.5  # whole CI bars in view
+        ax.set_ylim(lo, max([m + e for m, e in zip(means, errs, strict=True)] + [sched]) + 0.5)
         ax.set_title(f"{scenario}: cost per method (mean ± 95% CI)")
         ax.legend(fontsize=7)
         paths.append(_save(fig, out / f"{tag}-cost-per-method.png"))
