@@ -12,16 +12,16 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
-PARTS = ("collect_s", "update_s", "eval_s")
+from sbdata.jsonfiles import read_jsonl
+from sbdata.study.runner import TIME_PARTS
 
 
 def run_times(run_dir: Path) -> dict:
     """Seconds a run spent collecting, updating and evaluating, over every iteration it logged."""
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines() if line]
-    sums = {p: sum(r.get(p, 0.0) for r in rows) for p in PARTS}
+    rows = read_jsonl(run_dir / "metrics.jsonl", "training metrics")
+    sums = {p: sum(r.get(p, 0.0) for r in rows) for p in TIME_PARTS}
     return {"iterations": max((r.get("iteration", 0) for r in rows), default=0), **sums,
             "train_time_s": sum(sums.values())}  # fmt: skip
 
@@ -41,7 +41,7 @@ def main() -> None:
     ]
     tmp = args.out.with_suffix(".tmp")
     with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=["run_id", "iterations", *PARTS, "train_time_s"])
+        w = csv.DictWriter(f, fieldnames=["run_id", "iterations", *TIME_PARTS, "train_time_s"])
         w.writeheader()
         w.writerows({k: (round(v, 1) if isinstance(v, float) else v) for k, v in r.items()} for r in rows)
     tmp.replace(args.out)

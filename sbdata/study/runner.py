@@ -32,6 +32,8 @@ import sbdata
 from sbdata.jsonfiles import read_json, read_jsonl, write_json
 from sbdata.study.spec import RunSpec, StudySpec, StudySpecError, read_spec
 
+TIME_PARTS = ("collect_s", "update_s", "eval_s")  # an iteration's own seconds in metrics.jsonl
+
 RETRIES = 1
 
 
@@ -80,7 +82,7 @@ def execute_run(run_dict: dict, out_dir: str) -> dict:
         "datasets": dataset_checksums(summary),
         "wall_time_s": time.perf_counter() - clock,
         # A resumed run's wall time covers its last process only; its iterations' own times cover them all.
-        "train_time_s": sum(m.get("collect_s", 0.0) + m.get("update_s", 0.0) + m.get("eval_s", 0.0) for m in metrics),
+        "train_time_s": sum(m.get(part, 0.0) for m in metrics for part in TIME_PARTS),
         "sbdata_version": sbdata.__version__,
     }
     write_json(out / "records" / f"{run.run_id}.json", record)
