@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from sbdata.env import SB1Env
 from sbdata.train import online
@@ -96,6 +97,9 @@ def test_iteration_schedule_seed_and_discount(tiny_datasets, tmp_path):
     # d3rlpy's online writer keeps all 288 transitions of a collected episode here (dummy last action row)
     assert [m["buffer_transitions"] for m in metrics[1:]] == [788, 1076]
     assert summary["effective_gamma"] == pytest.approx(0.891)
+    # the machine it ran on: torch's CPU kernels (AVX2, AVX-512) decide which runs are bit-identical
+    assert summary["machine"]["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["machine"] == summary["machine"]
     import d3rlpy
 
     model = d3rlpy.load_learnable(str(tmp_path / "a" / "final.d3"), device="cpu")
@@ -198,6 +202,7 @@ def test_offline_algorithms_train_evaluate_and_reload(tiny_datasets, tmp_path, a
     summary = train_offline(cfg, tmp_path / algorithm)
     assert summary["dataset"] == {"sbdata/sb1-summer/schedule-v1": 300, "sbdata/sb1-summer/min-action-v1": 300}
     assert summary["converged"]["last_k"] == 2
+    assert summary["machine"]["torch"] == torch.__version__
     model = d3rlpy.load_learnable(str(tmp_path / algorithm / "final.d3"), device="cpu")
     # the reloaded model acts exactly as the trained one did in its last evaluation
     from sbdata.env import make_config

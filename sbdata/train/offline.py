@@ -31,6 +31,7 @@ from sbdata.train.common import (
     eval_config,
     eval_record,
     evaluate_actor,
+    machine,
     mean_losses,
     reference_days,
     set_threads,
@@ -186,6 +187,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
+        "machine": machine(),
     }
     run.write_summary(summary)
     return summary

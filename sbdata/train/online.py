@@ -39,6 +39,7 @@ from sbdata.train.common import (
     eval_config,
     eval_record,
     evaluate_actor,
+    machine,
     mean_losses,
     reference_days,
     set_threads,
@@ -378,6 +379,7 @@ def train_sac(cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False) 
         "convergence": convergence(evals),
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
+        "machine": machine(),
     }
     run.write_summary(summary)
     return summary
