@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from sbdata.env import SB1VectorEnv
+from sbdata.sim import reward as rw
 from sbdata.sim.config import OccupancyConfig
 from sbdata.sim.jit import pairwise_sum
 from sbdata.sim.occupancy import event_probability, occupancy_trace
@@ -23,6 +24,21 @@ def test_pairwise_sum_is_numpys_sum(n):
     a = rng.standard_normal(n + 5) * 10.0 ** rng.uniform(-6, 6, n + 5)
     assert pairwise_sum(a, 5, n) == a[5:].sum()  # exact: the same additions in the same order
     assert pairwise_sum(a, 0, n) == a[:n].sum()
+
+
+def test_reward_exp_is_the_same_bits_compiled_and_in_python_and_within_an_ulp_of_libm():
+    """The comfort term's exp uses only IEEE additions, multiplications and ldexp, so it cannot depend on
+    the CPU's instruction set (numpy's exp does: its AVX-512 and AVX2 loops differ in the last bit)."""
+    import math
+
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.linspace(-40.0, 40.0, 8001), rng.uniform(-700.0, 700.0, 4000), [0.0, -0.0, 1e-300]])
+    compiled = np.array([rw.exp(v) for v in x])
+    np.testing.assert_array_equal(compiled, [rw.exp.py_func(v) for v in x])  # LLVM fused or reordered nothing
+    libm = np.array([math.exp(v) for v in x])
+    assert np.max(np.abs(compiled - libm) / np.spacing(libm)) <= 1.0
+    assert rw.exp(710.0) == math.inf and rw.exp(-746.0) == 0.0 and math.isnan(rw.exp(math.nan))
+    assert rw.exp(-740.0) == math.exp(-740.0)  # subnormal results
 
 
 def test_kernel_indices_follow_their_names():
@@ -225,8 +241,9 @@ def test_step_outputs_are_numpys_array_expressions(tiny_env):
     rc = b.reward
     lo, hi = out["heating_sp_reward"][:, None], out["cooling_sp_reward"][:, None]
     kappa, d, p_max = rc.productivity_decay_stiffness, rc.productivity_midpoint_delta_k, rc.max_productivity_per_hour
-    below = p_max / (1.0 + np.exp(-kappa * (zone - (lo - d))))
-    above = p_max * (1.0 - 1.0 / (1.0 + np.exp(-kappa * (zone - (hi + d)))))
+    exp = np.vectorize(rw.exp.py_func)  # the reward's exp, run by Python (numpy's exp differs by CPU)
+    below = p_max / (1.0 + exp(-kappa * (zone - (lo - d))))
+    above = p_max * (1.0 - 1.0 / (1.0 + exp(-kappa * (zone - (hi + d)))))
     productivity = np.where(zone < lo, below, np.where(zone > hi, above, p_max))
     hours = b.dt / 3600.0
     worst = rc.min_productivity_per_hour * occ.sum(axis=1) * hours

@@ -1,13 +1,40 @@
 """sbsim's 3C regret reward (spec §7): productivity regret C1, energy cost C2, carbon C3.
 
 Scalar functions of one zone or one building, compiled with numba and inlined into the step kernels
-(`sbdata.sim.step_kernels`). The logistic decay's exponential is left to the caller: the step
-takes it from numpy, whose exp (SIMD on some CPUs) is what the reward has always used.
+(`sbdata.sim.step_kernels`). The logistic decay's exponential is `exp` below, made of additions,
+multiplications and `ldexp` only, so it gives the same bits on every CPU: numpy's exp does not (its
+AVX-512 loop and its AVX2 one differ in the last bit), and a dataset's rewards must match its lock on
+any machine.
 """
 
 from __future__ import annotations
 
+import math
+
 from sbdata.sim.jit import inline_kernel
+
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 to 32 bits: k * _LN2_HI is exact for |k| < 2**11
+_LN2_LO = 1.90821492927058770002e-10  # ln 2 - _LN2_HI
+_INV_LN2 = 1.44269504088896338700e00
+_TAYLOR = tuple(1.0 / math.factorial(n) for n in range(13, -1, -1))  # 1/13!, ..., 1/1!, 1/0!
+
+
+@inline_kernel
+def exp(x: float) -> float:
+    """e**x to within 2 ulp, the same bits on every CPU: x = k ln 2 + r with |r| <= ln 2 / 2, the Taylor
+    polynomial of degree 13 in r (its remainder is below 1e-17), then scaled by 2**k."""
+    if x > 709.782712893384:
+        return math.inf
+    if x < -745.1332191019412:
+        return 0.0
+    if x != x:
+        return x
+    k = math.floor(x * _INV_LN2 + 0.5)
+    r = (x - k * _LN2_HI) - k * _LN2_LO
+    p = 0.0
+    for coefficient in _TAYLOR:
+        p = p * r + coefficient
+    return math.ldexp(p, k)
 
 
 @inline_kernel
@@ -24,7 +51,7 @@ def comfort_exponent(
 def zone_productivity(zone_temp: float, heating_sp: float, cooling_sp: float, exp_value: float, p_max: float) -> float:
     """Productivity per person-hour ($/h): p_max inside the window, a logistic decay outside it.
 
-    exp_value: exp(`comfort_exponent`) of the zone (unused inside the window).
+    exp_value: `exp` of the zone's `comfort_exponent` (unused inside the window).
     """
     if zone_temp < heating_sp:
         return p_max / (1.0 + exp_value)

@@ -296,9 +296,7 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
         zone_post, occupancy, exo.occupancy_obs[nxt], heat_sp1, cool_sp1, t_rec1, t_inf1, air_k, water_k, flow,
         water_flow, return_k, state.water_sensor, exo.price_e[now], exo.price_g[now], exo.co2_e[now], c,
     )  # fmt: skip
-    # numpy's exp, as the reward has always used (its SIMD exp is not libm's, bit for bit).
-    exp_values = np.exp(exponents) if violations.any() else exponents
-    reward_into(batch)(acc, zone_post, occupancy, heat_sp1, cool_sp1, exp_values, c)
+    reward_into(batch)(acc, zone_post, occupancy, heat_sp1, cool_sp1, exponents, c)
     a = dict(zip(ACCOUNTING_ROWS, acc, strict=True))
     state.water_sensor, state.tank_change = a["water_sensor_k"], a["tank_change_k"]
     below = a["supply_water_k"] < t_inf1

@@ -299,7 +299,7 @@ def accounting(
     water_sensor: the boiler's supply-water sensor before the step (B,). Returns the (rows, B)
     array of `ACCOUNTING_ROWS`, (occupied zones, occupied zones outside the window) as (B,) int
     arrays, and the productivity-decay exponents (B, Z) of the zones outside the window (0 elsewhere).
-    The C1, productivity and reward rows are left for `reward_into`, which needs their exponentials.
+    The C1, productivity and reward rows are left for `reward_into`, which takes their exponentials.
     """
     nb, nz = zone_temp.shape
     out = np.empty((len(ACCOUNTING_ROWS), nb))
@@ -370,22 +370,22 @@ def accounting(
 
 
 @batch_kernel
-def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exp_values, c):
+def reward_into(out, zone_temp, occupancy, heating_sp, cooling_sp, exponents, c):
     """Write C1, productivity ($) and the reward into `accounting`'s rows from the zone means and occupants (B, Z).
 
     out: `accounting`'s rows for the same step (its occupants row is the reward's head count).
-    exp_values: exp of `accounting`'s exponents (B, Z); it is used as scratch and overwritten.
+    exponents: `accounting`'s productivity-decay exponents (B, Z); used as scratch and overwritten.
     """
     nb, nz = zone_temp.shape
     hours = c[DT_S] / 3600.0
     p_max = c[MAX_PRODUCTIVITY_PER_HOUR]
     for b in prange(nb):
         heat_sp, cool_sp = heating_sp[b], cooling_sp[b]
-        temp_b, occupants_b, terms = zone_temp[b], occupancy[b], exp_values[b]
-        for z in range(nz):  # vectorised: selects, no branches
+        temp_b, occupants_b, terms = zone_temp[b], occupancy[b], exponents[b]
+        for z in range(nz):
             t, occ = temp_b[z], np.float64(occupants_b[z])
             outside_z = (occ > 0) & ((t < heat_sp) | (t > cool_sp))
-            p = rw.zone_productivity(t, heat_sp, cool_sp, terms[z], p_max) if outside_z else p_max
+            p = rw.zone_productivity(t, heat_sp, cool_sp, rw.exp(terms[z]), p_max) if outside_z else p_max
             terms[z] = p * occ * hours
         people = out[OCCUPANTS_REWARD, b]  # a whole number: the same as any sum of the counts
         c1, out[PRODUCTIVITY_USD, b] = rw.productivity_regret(
