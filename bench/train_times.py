@@ -5,7 +5,8 @@
 A run's training time is the sum of its iterations' collect, update and evaluation seconds, so a run
 that resumed from a checkpoint counts every process it ran in (its record's `wall_time_s` counts the
 last one only, and records written before `train_time_s` existed carry no total). Only runs with a
-record (finished runs) are listed.
+record (finished runs) are listed. A run whose folder is gone (a study moved to a new machine with its
+records only) keeps the row OUT already holds for it.
 """
 
 from __future__ import annotations
@@ -34,10 +35,16 @@ def main() -> None:
     if not (args.results / "records").is_dir():
         raise SystemExit(f"{args.results} holds no records/ folder: not a study's --out folder")
     ids = sorted(p.stem for p in (args.results / "records").glob("*.json") if not p.name.endswith(".failed.json"))
+    kept = {}
+    if args.out.exists():
+        with args.out.open(newline="") as f:
+            kept = {r["run_id"]: r for r in csv.DictReader(f)}
     rows = [
         {"run_id": i, **run_times(args.results / "runs" / i)}
-        for i in ids
         if (args.results / "runs" / i / "metrics.jsonl").exists()
+        else kept[i]
+        for i in ids
+        if (args.results / "runs" / i / "metrics.jsonl").exists() or i in kept
     ]
     tmp = args.out.with_suffix(".tmp")
     with tmp.open("w", newline="") as f:
