@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import platform
 import re
 from pathlib import Path
 
@@ -211,6 +212,48 @@ def winter_batch(tiny_env, batch):
     for _ in range(110):
         vec.step(np.full((batch, 2), -1.0, np.float32))
     return vec
+
+
+STEP_DIGEST = """
+import hashlib, json, sys
+import numpy as np
+from sbdata.env import SB1VectorEnv
+vec = SB1VectorEnv(num_envs=2, scenario="sb1-winter", **json.loads(sys.argv[1]))
+obs, _ = vec.reset(seed=3)
+rng = np.random.default_rng(0)
+h = hashlib.sha256(obs.tobytes())
+for k in range(150):
+    act = np.full((2, 2), -1.0, np.float32) if k < 110 else rng.uniform(-1, 1, (2, 2)).astype(np.float32)
+    obs, reward, _, _, info = vec.step(act)
+    for a in (obs, reward, info["C1"], info["C2"], info["mean_zone_temp_k"]):
+        h.update(np.ascontiguousarray(a).tobytes())
+print(h.hexdigest())
+"""
+BASELINE_X86_64 = {  # a plain x86-64: no AVX in numba's kernels, numpy's loops or OpenBLAS
+    "NUMBA_CPU_NAME": "generic",
+    "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR",
+    "OPENBLAS_CORETYPE": "Prescott",
+}
+
+
+@pytest.mark.skipif(platform.machine().lower() not in ("x86_64", "amd64"), reason="the baseline is x86-64's")
+def test_the_simulator_gives_the_same_bits_without_avx(tiny_env):
+    """Observations, rewards and infos do not depend on the CPU's vector units: a dataset made here matches
+    its lock on any x86-64 (numpy's float64 exp, once in the reward, took an AVX-512 loop on some CPUs)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    def digest(extra: dict) -> str:
+        env = {**os.environ, **extra}
+        run = subprocess.run(
+            [sys.executable, "-c", STEP_DIGEST, json.dumps(tiny_env)], env=env, capture_output=True, text=True
+        )
+        assert run.returncode == 0, run.stderr[-2000:]
+        return run.stdout.strip()
+
+    assert digest({}) == digest(BASELINE_X86_64)
 
 
 def test_step_outputs_are_numpys_array_expressions(tiny_env):
