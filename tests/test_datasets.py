@@ -164,6 +164,31 @@ def test_generated_arrays_that_disagree_with_the_lock_are_refused(generated):
     assert (root / ID / "data" / "main_data.hdf5").read_bytes() == before
 
 
+def test_a_torch_policys_lock_names_its_cpu_capability_and_a_miss_on_another_says_so(roots):
+    """torch's CPU kernels round differently per instruction set, so a SAC policy's dataset is the same bits
+    only where torch's CPU capability is the lock's; a miss on another machine names both capabilities."""
+    import torch
+
+    catalogue, root = roots
+    sac_id = "sbdata/sb1-summer/sac-v1"
+    write_recipe(catalogue, sac_id, policy="sac")
+    sd.generate(sd.get_recipe(sac_id))
+    path = catalogue / "sb1-summer" / "sac-v1.lock.json"
+    lock = json.loads(path.read_text())
+    here = torch.backends.cpu.get_cpu_capability()
+    assert lock["torch_cpu_capability"] == here
+    sd.generate(sd.get_recipe(ID))
+    assert "torch_cpu_capability" not in read_lock(sd.get_recipe(ID))  # the simulator's bits are everywhere the same
+    other = "AVX512" if here != "AVX512" else "AVX2"
+    missed = {**lock["arrays"], "actions": "0" * 64}
+    path.write_text(json.dumps({**lock, "torch_cpu_capability": other, "arrays": missed}))
+    with pytest.raises(sd.DatasetError, match=f"array actions: differs.*CPU capability is {other}, here it is {here}"):
+        sd.generate(sd.get_recipe(sac_id), force=True)
+    path.write_text(json.dumps({**lock, "arrays": missed}))
+    with pytest.raises(sd.DatasetError, match="array actions: differs$"):  # the same capability: no excuse
+        sd.generate(sd.get_recipe(sac_id), force=True)
+
+
 # --- recipes and ids ----------------------------------------------------------------------------
 
 

@@ -141,8 +141,24 @@ def simulator_settings(recipe: Recipe) -> dict:
     }
 
 
+TORCH_POLICIES = ("sac", "sac-stochastic")  # they act through torch, whose CPU kernels differ by instruction set
+
+
+def torch_capability(recipe: Recipe) -> str | None:
+    """This machine's torch CPU capability (AVX2, AVX512, ...) for a recipe whose policy acts through torch,
+    else None. Its actions are the same bits only on machines of the same capability (torch's MKL and oneDNN
+    kernels round differently per instruction set); the simulator's bits are the same on every x86-64."""
+    if recipe.policy not in TORCH_POLICIES:
+        return None
+    import torch
+
+    return torch.backends.cpu.get_cpu_capability()
+
+
 def make_lock(recipe: Recipe, episodes: Episodes, directory: Path, reference_scores: tuple[float, float]) -> dict:
+    capability = torch_capability(recipe)
     return {
+        **({"torch_cpu_capability": capability} if capability else {}),
         "reference_scores": {"ref_min_score": reference_scores[0], "ref_max_score": reference_scores[1]},
         "id": recipe.id,
         "recipe_sha256": recipe.sha256(),

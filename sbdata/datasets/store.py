@@ -11,7 +11,16 @@ import numpy as np
 
 import sbdata
 from sbdata.datasets.generate import INFO_FIELDS, Episodes, dataset_dir, minari_root, rollout, write_minari
-from sbdata.datasets.locks import array_digests, compare, file_digests, lock_path, make_lock, read_lock, write_lock
+from sbdata.datasets.locks import (
+    array_digests,
+    compare,
+    file_digests,
+    lock_path,
+    make_lock,
+    read_lock,
+    torch_capability,
+    write_lock,
+)
 from sbdata.datasets.recipes import DatasetError, Recipe, catalogue, get_recipe, parse_id
 
 
@@ -33,7 +42,9 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
         problems = compare(lock, array_digests(episodes))
         if problems:
             raise DatasetError(
-                f"{recipe.id}: the generated arrays do not match the lock: " + "; ".join(problems) + _old(recipe)
+                f"{recipe.id}: the generated arrays do not match the lock: "
+                + "; ".join(problems)
+                + (_other_machine(recipe, lock) or _old(recipe))
             )
     scores = reference_scores(recipe)
     check = (lambda folder: compare(lock, lock["arrays"], file_digests(folder))) if lock is not None else None
@@ -45,6 +56,19 @@ def generate(recipe: Recipe, force: bool = False, update_lock: bool = False, pro
         lock = make_lock(recipe, episodes, path, scores)
         write_lock(recipe, lock)
     return {"id": recipe.id, "path": str(path), "rollout_s": rollout_s, "total_s": time.perf_counter() - clock}
+
+
+def _other_machine(recipe: Recipe, lock: dict) -> str:
+    """Why a torch policy's dataset can miss a lock made on a CPU of another instruction set ('' otherwise)."""
+    locked, here = lock.get("torch_cpu_capability"), torch_capability(recipe)
+    if locked is None or here is None or locked == here:
+        return ""
+    return (
+        f". Its policy ({recipe.policy}) acts through torch, and the lock was made where torch's CPU capability "
+        f"is {locked}, here it is {here}: torch's kernels round differently per instruction set, so its actions "
+        f"are the same bits only on a {locked} machine. Download {recipe.id} and check it with `sbdata datasets "
+        f"verify`, or generate it with --update-lock for a lock of this machine's own"
+    )
 
 
 def _old(recipe: Recipe) -> str:
