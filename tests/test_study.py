@@ -10,7 +10,7 @@ import pytest
 
 from sbdata.cli import main
 from sbdata.study.report import report
-from sbdata.study.runner import run_study
+from sbdata.study.runner import claim, run_study
 from sbdata.study.spec import StudySpecError, read_spec
 
 EVAL = Path(__file__).resolve().parents[1] / "eval"
@@ -152,7 +152,7 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     spec = write(tmp_path, TINY_SPEC)
     out = tmp_path / "results"
     result = run_study(spec, out, workers=2, progress=False)
-    assert result == {"runs": 6, "skipped": 0, "done": 6, "failed": {}}
+    assert result == {"runs": 6, "skipped": 0, "done": 6, "busy": [], "failed": {}}
     records = sorted((out / "records").glob("*.json"))
     assert len(records) == 6
     # Compute across resumes: the run's iterations' own times, whatever process ran them.
@@ -233,6 +233,22 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     report(tmp_path / "board", tmp_path / "again")
     again = json.loads((tmp_path / "again" / "leaderboard.json").read_text())
     assert again["rejected"] == [] and {**again, "rejected": board["rejected"]} == board
+
+
+def test_methods_pick_runs_and_a_run_another_runner_claims_is_left_to_it(tiny_datasets, tmp_path):
+    spec, out = write(tmp_path, TINY_SPEC), tmp_path / "results"
+    with pytest.raises(StudySpecError, match=r"no method \['nope'\] in this spec; its methods are \['sac', 'bc'\]"):
+        run_study(spec, out, methods=["sac", "nope"], progress=False)
+    assert not out.exists(), "a refused command writes nothing"
+    bc = [r.run_id for r in read_spec(spec).runs() if r.method == "bc"]
+    with claim(out / "runs" / f"{bc[0]}.claim") as mine:  # as if another runner trained it now
+        assert mine
+        result = run_study(spec, out, workers=2, methods=["bc"], progress=False)
+    assert result == {"runs": 2, "skipped": 0, "done": 1, "busy": [bc[0]], "failed": {}}
+    assert {p.stem for p in (out / "records").glob("*.json")} == {bc[1]}, "only bc ran, and not the claimed run"
+    assert not (out / "runs" / bc[0]).exists()
+    assert run_study(spec, out, workers=1, methods=["bc"], progress=False)["done"] == 1  # its claim is free now
+    assert main(["study", "run", str(spec), "--out", str(out), "--methods", "bc", "--quiet"]) == 0
 
 
 def test_report_refuses_a_directory_that_is_not_a_study(tmp_path):

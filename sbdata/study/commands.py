@@ -18,6 +18,12 @@ def add_parser(commands) -> None:
     run.add_argument("--backend", choices=("local", "ray"), default="local")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: start a local one)")
     run.add_argument("--report", metavar="DIR", help="also write the leaderboard and figures to DIR when done")
+    run.add_argument(
+        "--methods",
+        type=lambda text: [m for m in text.split(",") if m],
+        metavar="NAME,...",
+        help="run only these methods of the spec (several runners may share one --out: each claims its runs)",
+    )
     rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
     rep.add_argument("results")
     rep.add_argument("--out", required=True, help="where leaderboard.json, leaderboard.md and figures/ go")
@@ -44,8 +50,11 @@ def run(args: argparse.Namespace) -> int:
             backend=args.backend,
             ray_address=args.ray_address,
             progress=not args.quiet,
+            methods=args.methods,
         )
         print(json.dumps(result, indent=2))
+        for run_id in result["busy"]:
+            print(f"run {run_id} was left to the runner that holds its claim ({out / 'runs' / (run_id + '.claim')})")
         for run_id, error in result["failed"].items():
             print(f"run {run_id} failed twice: {error} (traceback in {out / 'records' / (run_id + '.failed.json')})")
         if args.report:

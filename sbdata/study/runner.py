@@ -4,6 +4,9 @@ A results directory holds `study.json` (the spec's name and sha256), a copy of t
 (each trainer's run directory) and `records/<id>.json` (one JSON record per finished run). Rerunning
 skips finished runs and resumes unfinished ones from their checkpoints; a run that fails is retried
 once, then reported in `records/<id>.failed.json`. A directory made by another spec is refused.
+`methods` runs only the named methods' runs (the offline baselines on one machine, SAC on another).
+Each run is claimed while it trains (an exclusive lock on `runs/<id>.claim`), so several runners can
+share one results directory: a run another runner holds is left to it and reported as busy.
 
 The spec is checked completely (every run's trainer settings, env keywords and mix) before anything
 is written. The progress bar moves as each run finishes. Ctrl-C stops at once: queued runs are
@@ -56,13 +59,43 @@ def dataset_checksums(summary: dict) -> dict:
     return out
 
 
+@contextmanager
+def claim(path: Path) -> Iterator[bool]:
+    """Hold an exclusive lock on `path` while the block runs: True, or False when another process holds it
+    (the lock goes with the process, so a killed runner frees its runs). Without fcntl (Windows): True."""
+    try:
+        import fcntl
+    except ImportError:
+        yield True
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("a") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
 def execute_run(run_dict: dict, out_dir: str) -> dict:
-    """Train one run (in a worker process) and write its record; returns the record."""
+    """Train one run (in a worker process) and write its record; returns the record, or a result with
+    status "busy" when another runner holds the run's claim (or finished it meanwhile)."""
+    out = Path(out_dir)
+    with claim(out / "runs" / f"{run_dict['run_id']}.claim") as mine:
+        if not mine or (out / "records" / f"{run_dict['run_id']}.json").exists():
+            return {"run": run_dict, "status": "busy"}
+        return _train_and_record(run_dict, out)
+
+
+def _train_and_record(run_dict: dict, out: Path) -> dict:
     from sbdata.train.offline import train_offline
     from sbdata.train.online import train_sac
 
     run = RunSpec(**{k: v for k, v in run_dict.items() if k != "run_id"})
-    out = Path(out_dir)
     cfg = run.train_config()
     clock = time.perf_counter()
     run_dir = out / "runs" / run.run_id
@@ -257,16 +290,24 @@ def run_study(
     backend: str = "local",
     ray_address: str | None = None,
     progress: bool = True,
+    methods: list[str] | None = None,
 ) -> dict:
-    """Run every unfinished run of the spec; returns counts of done, skipped and failed runs (with reasons)."""
+    """Run every unfinished run of the spec (of `methods` only, when given); returns counts of done,
+    skipped and busy runs, and the failed ones with their reasons."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
     if backend not in ("local", "ray"):
         raise StudySpecError(f"unknown backend {backend!r}: choose local or ray")
+    spec = read_spec(spec_path)
+    names = [m["name"] for m in spec.methods]
+    unknown = sorted(set(methods or ()) - set(names))
+    if unknown or methods == []:
+        raise StudySpecError(f"{spec_path}: no method {unknown or methods!r} in this spec; its methods are {names}")
     spec, out = prepare(spec_path, out_dir, progress=progress)
-    runs = spec.runs()
+    runs = [r for r in spec.runs() if methods is None or r.method in methods]
     pending = [r for r in runs if not (out / "records" / f"{r.run_id}.json").exists()]
     failed: dict[str, dict] = {}
+    busy: list[str] = []
     attempts = {r.run_id: 0 for r in pending}
     bar = tqdm(
         total=len(runs), initial=len(runs) - len(pending), disable=not progress, file=sys.stderr, unit="run",
@@ -279,7 +320,9 @@ def run_study(
                 retry = []
                 for run, result in _execute(todo, out, workers, backend, ray_address, bar):
                     attempts[run.run_id] += 1
-                    if result["status"] == "ok":
+                    if result["status"] == "busy":  # another runner trains it (or just finished it)
+                        busy.append(run.run_id)
+                    elif result["status"] == "ok":
                         (out / "records" / f"{run.run_id}.failed.json").unlink(missing_ok=True)
                         failed.pop(run.run_id, None)
                         bar.update(1)
@@ -301,7 +344,8 @@ def run_study(
     return {
         "runs": len(runs),
         "skipped": len(runs) - len(pending),
-        "done": len(pending) - len(failed),
+        "done": len(pending) - len(failed) - len(busy),
+        "busy": sorted(busy),
         "failed": {run_id: failed[run_id]["error"] for run_id in sorted(failed)},
     }
 
