@@ -21,8 +21,8 @@ _TAYLOR = tuple(1.0 / math.factorial(n) for n in range(13, -1, -1))  # 1/13!, ..
 
 @inline_kernel
 def exp(x: float) -> float:
-    """e**x to within 2 ulp, the same bits on every CPU: x = k ln 2 + r with |r| <= ln 2 / 2, the Taylor
-    polynomial of degree 13 in r (its remainder is below 1e-17), then scaled by 2**k."""
+    """e**x, within 1 ulp of the C library's exp and the same bits on every CPU: x = k ln 2 + r with
+    |r| <= ln 2 / 2, the Taylor polynomial of degree 13 in r (its remainder is below 1e-17), scaled by 2**k."""
     if x > 709.782712893384:
         return math.inf
     if x < -745.1332191019412:
