@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import tempfile
 import time
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 from sbdata.datasets.generate import rollout, write_minari
 from sbdata.datasets.locks import array_digests
 from sbdata.datasets.recipes import Recipe
+from sbdata.machine import cpu_model
 
 
 def main() -> None:
@@ -45,7 +45,7 @@ def main() -> None:
         t3 = time.perf_counter()
         size = sum(p.stat().st_size for p in Path(path).rglob("*") if p.is_file()) / 1e6
     n = args.episodes * 288
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs")
+    print(f"machine: {cpu_model()}, {os.cpu_count()} CPUs")
     print(f"{args.episodes} {args.policy} episodes ({n:,} transitions): total {t3 - t0:.1f} s")
     print(f"  rollout {t1 - t0:.1f} s ({n / (t1 - t0):,.0f} transitions/s)")
     print(f"  minari write {t2 - t1:.1f} s ({size:.0f} MB), hashing {t3 - t2:.1f} s")

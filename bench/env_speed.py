@@ -23,6 +23,7 @@ import numpy as np
 
 import sbdata  # noqa: F401
 from sbdata.env import SB1Env, SB1VectorEnv
+from sbdata.machine import cpu_model
 from sbdata.sim.jit import PARALLEL_MIN_BATCH, kernel_threads, set_kernel_threads
 
 SBSIM_S_PER_STEP = 4.75
@@ -94,7 +95,7 @@ def main() -> None:
     kwargs = {"scenario": args.scenario}
     if args.plan_scale is not None:
         kwargs.update(plan_scale=args.plan_scale, calibrated=False)
-    machine = platform.processor() or platform.machine()
+    machine = cpu_model()
     threads = max(kernel_threads(), numba.config.NUMBA_NUM_THREADS)
     print(
         f"machine: {machine}, {os.cpu_count()} CPUs, {platform.python_implementation()} {platform.python_version()}, "

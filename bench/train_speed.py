@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 from sbdata.d3rlpy_support import import_d3rlpy
+from sbdata.machine import cpu_model
 from sbdata.train.batches import ArrayReplay
 from sbdata.train.common import set_threads
 from sbdata.train.offline import OfflineTrainConfig, build_algo, dataset_buffer
@@ -75,7 +75,7 @@ def main() -> None:
     import_d3rlpy()
     set_threads(1)
     buffer, _ = dataset_buffer(OfflineTrainConfig(dataset="schedule:0.5,random:0.5", total_transitions=50_000))
-    print(f"machine: {platform.processor() or platform.machine()}; torch threads 1; batch 256; 256x256 networks")
+    print(f"machine: {cpu_model()}; torch threads 1; batch 256; 256x256 networks")
     d3rlpy_ms, arrays_ms = sampling_ms(buffer), sampling_ms(ArrayReplay(buffer.episodes))
     print(f"a batch of 256: d3rlpy {d3rlpy_ms:.2f} ms, arrays {arrays_ms:.3f} ms ({d3rlpy_ms / arrays_ms:.0f}x)")
     print("| algorithm | updates/s (sampling included) |")

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +46,7 @@ from sbdata.fit_zone import (
     fitting_dates,
     recorded_date,
 )
+from sbdata.machine import cpu_model
 from sbdata.scenarios import STEPS_PER_DAY, get_scenario, grid_run_fields
 from sbdata.scenarios import build as build_building
 from sbdata.sim.zone_fit import Trajectory, fit, record
@@ -97,7 +97,7 @@ def main() -> None:
             print(f"  {label}, {p}: zone T RMSE {rows[p]['rmse_k']:.3f} K, cost {100 * rows[p]['cost_rel_err']:+.2f}%")
         return rows
 
-    print(f"{sc.name}, full size, on {platform.processor() or platform.machine()}", flush=True)
+    print(f"{sc.name}, full size, on {cpu_model()}", flush=True)
     result: dict = {"scenario": sc.name, "date": date}
     ref = recorded(date)
     field = fields[dates.index(date)]

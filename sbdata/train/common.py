@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import platform
 from dataclasses import asdict
 from pathlib import Path
 
@@ -46,19 +45,6 @@ def set_threads(n: int) -> None:
     import torch
 
     torch.set_num_threads(n)
-
-
-def machine() -> dict:
-    """The machine a run finished on. Torch's CPU kernels differ by instruction set (AVX2, AVX-512), so
-    the same seed gives bit-identical runs only on machines of the same `torch_cpu_capability`."""
-    import torch
-
-    return {
-        "cpu": platform.processor() or platform.machine(),
-        "torch_cpu_capability": torch.backends.cpu.get_cpu_capability(),
-        "torch": torch.__version__,
-        "numpy": np.__version__,
-    }
 
 
 def environment_digest(config: EnvConfig) -> str:

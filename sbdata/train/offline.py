@@ -16,6 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.machine import machine
 from sbdata.train.batches import ArrayReplay
 from sbdata.train.buffers import load_pieces, parse_mix
 from sbdata.train.common import (
@@ -31,7 +32,6 @@ from sbdata.train.common import (
     eval_config,
     eval_record,
     evaluate_actor,
-    machine,
     mean_losses,
     reference_days,
     set_threads,

@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy
 from sbdata.env import SB1Env
+from sbdata.machine import machine
 from sbdata.train.batches import ArrayReplay, concat_batches
 from sbdata.train.buffers import check_capacity, load_pieces, parse_mix
 from sbdata.train.common import (
@@ -39,7 +40,6 @@ from sbdata.train.common import (
     eval_config,
     eval_record,
     evaluate_actor,
-    machine,
     mean_losses,
     reference_days,
     set_threads,
