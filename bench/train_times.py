@@ -39,13 +39,12 @@ def main() -> None:
     if args.out.exists():
         with args.out.open(newline="") as f:
             kept = {r["run_id"]: r for r in csv.DictReader(f)}
-    rows = [
-        {"run_id": i, **run_times(args.results / "runs" / i)}
-        if (args.results / "runs" / i / "metrics.jsonl").exists()
-        else kept[i]
-        for i in ids
-        if (args.results / "runs" / i / "metrics.jsonl").exists() or i in kept
-    ]
+    rows = []
+    for i in ids:
+        if (args.results / "runs" / i / "metrics.jsonl").exists():
+            rows.append({"run_id": i, **run_times(args.results / "runs" / i)})
+        elif i in kept:
+            rows.append(kept[i])
     tmp = args.out.with_suffix(".tmp")
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=["run_id", "iterations", *TIME_PARTS, "train_time_s"])

@@ -17,6 +17,7 @@ import numpy as np
 import sbdata
 from sbdata.datasets.generate import INFO_FIELDS, Episodes
 from sbdata.datasets.recipes import DatasetError, Recipe
+from sbdata.policies import SAC_POLICIES
 
 CANONICAL = {
     "observations": "<f4",
@@ -129,7 +130,7 @@ def simulator_settings(recipe: Recipe) -> dict:
     sc = cfg.resolve()
     params = zone_params_path(sc) if cfg.fidelity == "zone" else None
     policy = None
-    if recipe.policy.startswith("sac"):
+    if recipe.policy in SAC_POLICIES:
         from sbdata.policies.sac import DEFAULT_SAC, read_card
 
         policy = {"name": DEFAULT_SAC, "checkpoint_sha256": read_card(DEFAULT_SAC)[0]["sha256"]}
@@ -141,14 +142,11 @@ def simulator_settings(recipe: Recipe) -> dict:
     }
 
 
-TORCH_POLICIES = ("sac", "sac-stochastic")  # they act through torch, whose CPU kernels differ by instruction set
-
-
 def torch_capability(recipe: Recipe) -> str | None:
     """This machine's torch CPU capability (AVX2, AVX512, ...) for a recipe whose policy acts through torch,
     else None. Its actions are the same bits only on machines of the same capability (torch's MKL and oneDNN
     kernels round differently per instruction set); the simulator's bits are the same on every x86-64."""
-    if recipe.policy not in TORCH_POLICIES:
+    if recipe.policy not in SAC_POLICIES:
         return None
     import torch
 

@@ -23,6 +23,9 @@ POLICIES = {
     "found with comfort no worse than the schedule's",
 }
 """Stable policy names and what they do; `noisy` and `mixture` wrap these (see `make_policy`)."""
+SAC_POLICIES = ("sac", "sac-stochastic")
+"""The policies that act through the trained SAC checkpoint (torch, whose CPU kernels round differently
+per instruction set)."""
 
 
 def make_policy(
@@ -55,7 +58,7 @@ def make_policy(
         base = random_uniform(seed)
     elif name == "floor":
         base = floor_policy(config, bounds)
-    elif name in ("sac", "sac-stochastic"):
+    elif name in SAC_POLICIES:
         from sbdata.policies.sac import sac_policy
 
         base = sac_policy(stochastic=name == "sac-stochastic", seed=seed)
@@ -85,4 +88,4 @@ def floor_policy(config, bounds: Bounds) -> Policy:
     return hourly_policy(found["water_k"], found["air_k"], bounds)
 
 
-__all__ = ["POLICIES", "Bounds", "Policy", "make_policy", "mixture", "noisy", "random_uniform"]
+__all__ = ["POLICIES", "SAC_POLICIES", "Bounds", "Policy", "make_policy", "mixture", "noisy", "random_uniform"]
