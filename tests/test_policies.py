@@ -29,7 +29,7 @@ def day_of_actions(name: str, **kw) -> np.ndarray:
     return np.array(out)
 
 
-def test_schedule_hours_and_values():
+def test_schedule_hours_and_values(tiny_env):
     a = day_of_actions("schedule")
     on = Bounds().to_action(np.array(350.0), np.array(292.0))
     off = Bounds().to_action(np.array(315.0), np.array(285.0))
@@ -39,7 +39,7 @@ def test_schedule_hours_and_values():
     np.testing.assert_allclose(a[~occupied], np.broadcast_to(off, ((~occupied).sum(), 2)))
 
 
-def test_schedule_sbsim_uses_the_notebooks_effective_hours():
+def test_schedule_sbsim_uses_the_notebooks_effective_hours(tiny_env):
     """Decoded from the UTC observation features with a fixed -7 h: occupied 06:00-16:59 PDT only."""
     a = day_of_actions("schedule-sbsim")
     hours = np.arange(288) * 5 / 60
@@ -47,7 +47,7 @@ def test_schedule_sbsim_uses_the_notebooks_effective_hours():
     assert np.array_equal(occupied, (hours >= 6) & (hours < 17))
 
 
-def test_min_action_random_constant_noisy():
+def test_min_action_random_constant_noisy(tiny_env):
     np.testing.assert_array_equal(day_of_actions("min-action"), -1.0)
     r1, r2, r3 = day_of_actions("random", seed=3), day_of_actions("random", seed=3), day_of_actions("random", seed=4)
     np.testing.assert_array_equal(r1, r2)
