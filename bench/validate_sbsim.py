@@ -38,6 +38,9 @@ def main() -> None:
     parser.add_argument("--runs", nargs="*", help="run names (default: every base run)")
     parser.add_argument("--json", type=Path, help="write all figures to this file")
     args = parser.parse_args()
+    for name, folder in (("--reference", args.reference), ("--weather", args.weather)):
+        if not folder.is_dir():
+            parser.error(f"{name}: no folder {folder} (the sbsim reference runs are in ../shared/, not shipped)")
     names = args.runs or [n for n in run_names(args.reference) if "shuffleseed" not in n]
     results = {}
     print("run".ljust(40) + " ".join(c[:14].rjust(14) for c in COLUMNS) + "  wall_s")

@@ -337,7 +337,7 @@ def describe(config: SimulationConfig) -> list[str]:
     return [
         f"plan:    {plan}",
         "         uncalibrated: the generator's plan and a uniform initial temperature, not the calibrated "
-        "scenarios (sb1-summer, sb1-winter) that `sbdata floor`, the datasets and the trainers run",
+        "scenarios (`sbdata floor --help` lists them) that `sbdata floor`, the datasets and the trainers run",
         f"weather: {weather}",
         f"policy:  {policy}; physics {config.physics}; initial {config.initial_temp_k:g} K; "
         f"shuffle seed {config.shuffle_seed}",
@@ -404,7 +404,9 @@ def simulate(args: argparse.Namespace) -> int:
 
 def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     """The environment options shared by commands that run episodes."""
-    parser.add_argument("--scenario", default="sb1-summer", help="scenario name (sb1-summer, sb1-winter, sb1-shoulder)")
+    from sbdata.scenarios import SCENARIOS
+
+    parser.add_argument("--scenario", default="sb1-summer", help=f"scenario name: {', '.join(SCENARIOS)}")
     parser.add_argument("--fidelity", choices=("zone", "grid"), default="zone", help="thermal model")
     parser.add_argument("--physics", choices=("sbsim", "corrected"), help="physics preset (default: the scenario's)")
     parser.add_argument(

@@ -360,6 +360,24 @@ def test_datasets_md_is_in_step_with_the_catalogue(monkeypatch):
         assert recipe.id in (root / "DATASETS.md").read_text()
 
 
+def test_the_docs_code_examples_name_current_datasets(monkeypatch):
+    """A dataset id a user copies from a code example (README.md, DATASETS.md, docs/, the package's
+    docstring) is in the catalogue and not superseded: a superseded v1 fails its lock on `generate`."""
+    import re
+
+    monkeypatch.delenv("SBDATA_CATALOGUE", raising=False)
+    root = Path(__file__).resolve().parents[1]
+    current = {r.id for r in sd.catalogue() if r.superseded_by is None}
+    blocks = []
+    for doc in [root / "README.md", root / "DATASETS.md", *sorted((root / "docs").glob("*.md"))]:
+        blocks += [(doc.name, b) for b in re.findall(r"```[a-z]*\n(.*?)```", doc.read_text(), re.S)]
+    blocks.append(("sbdata/datasets/__init__.py", sd.__doc__))
+    named = [(where, i) for where, b in blocks for i in re.findall(r"sbdata/sb1-[a-z-]+/[a-z-]+-v\d+", b)]
+    assert len(named) >= 10
+    stale = sorted({f"{i} ({where})" for where, i in named if i not in current})
+    assert not stale, f"code examples name datasets that are not current: {stale}"
+
+
 def test_every_shipped_recipe_still_makes_what_its_lock_recorded(monkeypatch):
     """Each recipe of the repository resolves to the scenario settings and zone network its lock was
     generated with (a setting added later may be missing from an older lock only at its default), so

@@ -1,9 +1,9 @@
 """Versioned Minari datasets of the SB1 scenarios: recipes, locks, generation, verification and download.
 
     import sbdata.datasets as sd
-    ds = sd.load("sbdata/sb1-summer/schedule-v1", generate=True)   # a minari.MinariDataset
-    buffer = sd.to_d3rlpy("sbdata/sb1-summer/schedule-v1")          # a d3rlpy ReplayBuffer, lossless
-    buffer, env = sd.get_minari("sbdata/sb1-summer/schedule-v2")     # d3rlpy's get_minari, aligned
+    ds = sd.load("sbdata/sb1-winter/schedule-v4", generate_missing=True)  # a minari.MinariDataset
+    buffer = sd.to_d3rlpy("sbdata/sb1-winter/schedule-v4")                 # a d3rlpy ReplayBuffer, lossless
+    buffer, env = sd.get_minari("sbdata/sb1-winter/schedule-v4")           # d3rlpy's get_minari, aligned
 
 Ids are `sbdata/<scenario>/<policy>-v<N>`; recipes and locks live in the repository's `datasets/`,
 the data under Minari's root ($MINARI_DATASETS_PATH, default ~/.minari/datasets). DATASETS.md is the

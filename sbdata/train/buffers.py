@@ -1,6 +1,6 @@
 """Buffer and dataset mixes: `schedule:1440,min-action:2880` -> exact transition counts from named datasets.
 
-A source is a dataset id (`sbdata/sb1-summer/schedule-v1`) or a short name resolved in the scenario's
+A source is a dataset id (`sbdata/sb1-winter/schedule-v4`) or a short name resolved in the scenario's
 catalogue (`schedule` -> the newest `sbdata/<scenario>/schedule-v<N>`). Counts are transitions; a
 fraction mix (`schedule:0.5,random:0.5`) needs a total. Transitions are taken as whole episodes in an
 order shuffled by the seed, the last one cut to the exact count (its final observation kept as the
