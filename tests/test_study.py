@@ -143,9 +143,45 @@ def test_short_names_resolve_to_the_newest_version_of_the_runs_env(real_catalogu
 
 
 @pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix", "default", "converged"])
-def test_shipped_specs_parse(name, real_catalogue):
+def test_shipped_specs_parse_and_every_run_passes_its_checks(name, real_catalogue):
+    """Each shipped spec's runs pass what a worker would check (their datasets were recorded in the
+    run's env: sbdata 0.1's studies pin its conditioned field and 160 kW cap, and find its v2 data)."""
     spec = read_spec(EVAL / f"{name}.toml")
     assert spec.runs() and len(spec.seeds) >= 2
+    for run in spec.runs():
+        run.check()
+
+
+@pytest.mark.parametrize("name", ["paper", "buffer-mix", "default"])
+def test_a_shipped_spec_reruns_in_the_env_of_its_committed_results(name, real_catalogue):
+    """Rerunning a spec whose results are committed (eval/<name>/records) trains on data recorded in the
+    env of those results' datasets: sbdata 0.1's studies ran on the conditioned field, which their specs
+    now pin, and would otherwise rerun on today's operational field at five times the cost."""
+    from sbdata.datasets.recipes import get_recipe
+    from sbdata.env import make_config
+    from sbdata.train.buffers import env_differences
+
+    spec = read_spec(EVAL / f"{name}.toml")
+    runs = {(r.method, r.scenario, r.seed, json.dumps(r.params, sort_keys=True)): r for r in spec.runs()}
+    checked = 0
+    for path in sorted((EVAL / name / "records").glob("*.json")):
+        record = json.loads(path.read_text())["run"]
+        run = runs[(record["method"], record["scenario"], record["seed"], json.dumps(record["params"], sort_keys=True))]
+        config = make_config(scenario=run.scenario, **run.env)
+        for dataset_id in json.loads(path.read_text())["datasets"]:
+            differ = env_differences(get_recipe(dataset_id), config)
+            assert not differ, f"{path.name}: {dataset_id} was recorded in another env than the spec's ({differ})"
+            checked += 1
+    assert checked >= 9
+
+
+def test_the_committed_leaderboards_validate():
+    """Every published leaderboard (eval/<study>/leaderboard.json) follows the schema users validate it with."""
+    schema = json.loads((EVAL / "leaderboard.schema.json").read_text())
+    boards = sorted(EVAL.glob("*/leaderboard.json"))
+    assert len(boards) >= 3
+    for path in boards:
+        jsonschema.validate(json.loads(path.read_text()), schema)
 
 
 def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
