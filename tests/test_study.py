@@ -247,7 +247,11 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert {e["method"] for e in board["entries"]} >= {"schedule", "floor (min-action)", "random", "bc"}
     assert all(e["converged_seeds"] == 0 for e in sac), "two iterations cannot meet the convergence criterion"
     assert "| 0/2 |" in (tmp_path / "board" / "leaderboard.md").read_text()
-    assert len(summary["figures"]) == 6 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
+    assert len(summary["figures"]) == 7 and all(Path(p).stat().st_size > 0 for p in summary["figures"])
+    assert {Path(p).name for p in summary["figures"]} >= {
+        "sb1-summer-learning-curves.png",  # SAC's, over its temperature
+        "sb1-summer-offline-curves.png",  # BC's, on its own update axis
+    }
     assert (
         "| sb1-summer | zone fidelity, uncalibrated, uniform 294 K, plan scale 0.15 | sac |"
         in (tmp_path / "board" / "leaderboard.md").read_text()

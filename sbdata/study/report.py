@@ -19,6 +19,7 @@ from scipy import stats
 from sbdata.intervals import interval
 from sbdata.jsonfiles import read_json, write_json, write_text_atomic
 from sbdata.references import normalised_score
+from sbdata.train.offline import ALGORITHMS
 
 SCHEMA_DIR = Path(__file__).resolve().parents[2] / "eval"
 METRICS = (
@@ -528,26 +529,39 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
             ax.legend(fontsize=6)
             paths.append(_save(fig, out / f"{tag}-demonstrations.png"))
 
-        fig, ax = plt.subplots(figsize=(7, 4))
-        temp_ax = None
-        for e in es:
-            mine = [r for r in rs if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]]
-            its, cost, temp = _mean_curve([r.get("curve", []) for r in mine])
-            if its.size:
-                (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
-                if np.isfinite(temp).any():
-                    temp_ax = temp_ax or ax.twinx()
-                    temp_ax.plot(its, temp, ls=":", color=line.get_color(), alpha=0.7)
-        ax.axhline(floor, color="k", ls="--")
-        ax.set_xlabel("iteration (SAC) / update (offline)")
-        ax.set_ylabel("evaluation cost ($)")
-        if temp_ax is not None:
-            temp_ax.set_yscale("log")
-            temp_ax.set_ylabel("SAC entropy temperature (dotted)")
-        ax.set_title(f"{scenario}: learning curves (mean over the seeds still running)")
-        if ax.get_legend_handles_labels()[0]:
+        online = [e for e in es if e.get("algorithm") == "sac"]
+        if online:  # cost above, entropy temperature below, on one iteration axis
+            fig, (ax, temp_ax) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, height_ratios=[3, 2])
+            for e in online:
+                its, cost, temp = _mean_curve(_curves(rs, e))
+                if its.size:
+                    (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
+                    if np.isfinite(temp).any():
+                        temp_ax.plot(its, temp, color=line.get_color())
+            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
+            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            ax.set_ylabel("evaluation cost ($)")
+            ax.set_title(f"{scenario}: SAC learning curves (mean over the seeds still running)")
             ax.legend(fontsize=6)
-        paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
+            temp_ax.set_yscale("log")
+            temp_ax.set_ylabel("entropy temperature")
+            temp_ax.set_xlabel("iteration")
+            paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
+
+        offline = [e for e in es if e.get("algorithm") in ALGORITHMS]
+        if offline:
+            fig, ax = plt.subplots(figsize=(7, 4))
+            for e in offline:
+                its, cost, _ = _mean_curve(_curves(rs, e))
+                if its.size:
+                    ax.plot(its, cost, marker=".", label=f"{e['method']} {e['mix'] or ''}".strip())
+            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
+            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            ax.set_xlabel("gradient update")
+            ax.set_ylabel("evaluation cost ($)")
+            ax.set_title(f"{scenario}: offline learning curves (mean over the seeds still running)")
+            ax.legend(fontsize=6)
+            paths.append(_save(fig, out / f"{tag}-offline-curves.png"))
     return paths
 
 
@@ -555,6 +569,12 @@ def _demonstrations(entry: dict) -> int:
     """Schedule transitions in a plain SAC entry's initial buffer."""
     mix = entry["mix"]
     return 0 if mix in ("empty", "none", "") else sum(int(p.partition(":")[2]) for p in mix.split(","))
+
+
+def _curves(records: list[dict], entry: dict) -> list[list[dict]]:
+    """The evaluation curves of an entry's records."""
+    mine = (r for r in records if r["run"]["method"] == entry["method"] and r["run"]["params"] == entry["params"])
+    return [r.get("curve", []) for r in mine]
 
 
 def _mean_curve(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
