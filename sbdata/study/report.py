@@ -529,23 +529,27 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
             ax.legend(fontsize=6)
             paths.append(_save(fig, out / f"{tag}-demonstrations.png"))
 
-        online = [e for e in es if e.get("algorithm") == "sac"]
-        if online:  # cost above, entropy temperature below, on one iteration axis
-            fig, (ax, temp_ax) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, height_ratios=[3, 2])
-            for e in online:
-                its, cost, temp = _mean_curve(_curves(rs, e))
-                if its.size:
-                    (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
-                    if np.isfinite(temp).any():
-                        temp_ax.plot(its, temp, color=line.get_color())
+        online = [(e, _mean_curve(_curves(rs, e))) for e in es if e.get("algorithm") == "sac"]
+        online = [(e, curve) for e, curve in online if curve[0].size]
+        if online:  # cost above, entropy temperature below (where the records hold it), on one iteration axis
+            with_temp = any(np.isfinite(temp).any() for _, (_, _, temp) in online)
+            if with_temp:
+                fig, (ax, temp_ax) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, height_ratios=[3, 2])
+            else:
+                fig, ax = plt.subplots(figsize=(7, 4))
+            for e, (its, cost, temp) in online:
+                (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
+                if with_temp and np.isfinite(temp).any():
+                    temp_ax.plot(its, temp, color=line.get_color())
             ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
             ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
             ax.set_ylabel("evaluation cost ($)")
             ax.set_title(f"{scenario}: SAC learning curves (mean over the seeds still running)")
             ax.legend(fontsize=6)
-            temp_ax.set_yscale("log")
-            temp_ax.set_ylabel("entropy temperature")
-            temp_ax.set_xlabel("iteration")
+            if with_temp:
+                temp_ax.set_yscale("log")
+                temp_ax.set_ylabel("entropy temperature")
+            (temp_ax if with_temp else ax).set_xlabel("iteration")
             paths.append(_save(fig, out / f"{tag}-learning-curves.png"))
 
         offline = [e for e in es if e.get("algorithm") in ALGORITHMS]
