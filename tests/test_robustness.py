@@ -108,6 +108,7 @@ def test_ctrl_c_stops_a_study_at_once_and_it_resumes(tiny_datasets, tmp_path, st
     _, err = proc.communicate(timeout=60)
     assert time.time() - t < 15, f"{stop.name} took more than 15 s to stop the study"
     assert proc.returncode == 130 and "rerun the same command to resume" in err and "Traceback" not in err
+    assert "leaked semaphore" not in err, "a terminated worker left its semaphores to the resource tracker"
     done = len(list((out / "records").glob("*.json")))
     assert 1 <= done < 8
     time.sleep(3)

@@ -139,13 +139,21 @@ def _guarded(run_dict: dict, out_dir: str) -> dict:
 
 
 def _worker(run_dict: dict, out_dir: str, conn) -> None:
-    """A worker process: one run, its result sent back on `conn`; Ctrl-C ends it quietly (the parent reports)."""
+    """A worker process: one run, its result sent back on `conn`; Ctrl-C ends it quietly (the parent reports).
+
+    The parent's SIGTERM (`Process.terminate`) exits through Python too, so the process's finalizers run:
+    killed outright, it left its semaphores to the resource tracker, which warned of them on every stop."""
+    signal.signal(signal.SIGTERM, _exit_on_signal)
     try:
         conn.send(_guarded(run_dict, out_dir))
     except KeyboardInterrupt:
         raise SystemExit(130) from None
     finally:
         conn.close()
+
+
+def _exit_on_signal(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
 
 
 def run_env(run: RunSpec):
