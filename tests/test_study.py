@@ -165,10 +165,11 @@ def test_a_shipped_spec_reruns_in_the_env_of_its_committed_results(name, real_ca
     runs = {(r.method, r.scenario, r.seed, json.dumps(r.params, sort_keys=True)): r for r in spec.runs()}
     checked = 0
     for path in sorted((EVAL / name / "records").glob("*.json")):
-        record = json.loads(path.read_text())["run"]
-        run = runs[(record["method"], record["scenario"], record["seed"], json.dumps(record["params"], sort_keys=True))]
+        record = json.loads(path.read_text())
+        r = record["run"]
+        run = runs[(r["method"], r["scenario"], r["seed"], json.dumps(r["params"], sort_keys=True))]
         config = make_config(scenario=run.scenario, **run.env)
-        for dataset_id in json.loads(path.read_text())["datasets"]:
+        for dataset_id in record["datasets"]:
             differ = env_differences(get_recipe(dataset_id), config)
             assert not differ, f"{path.name}: {dataset_id} was recorded in another env than the spec's ({differ})"
             checked += 1

@@ -467,11 +467,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
         fig, ax = plt.subplots(figsize=(7, 4))
         rs = [r for r in records if r["run"]["scenario"] == scenario]
         for i, e in enumerate(es):
-            pts = [
-                r["summary"]["converged"]["total_cost_usd"]
-                for r in rs
-                if r["run"]["method"] == e["method"] and r["run"]["params"] == e["params"]
-            ]
+            pts = [r["summary"]["converged"]["total_cost_usd"] for r in _records_of(rs, e)]
             colour = REWARD_COLOURS[reward_scheme(e)]
             ax.scatter(
                 [i] * len(pts),
@@ -516,8 +512,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
                 ci = np.array([e["total_cost_usd"]["ci95"] or 0.0 for e in at])
                 (line,) = ax.plot(x, y, "o-", label=f"SAC, {budget} it cap")
                 ax.fill_between(x, y - ci, y + ci, color=line.get_color(), alpha=0.2)
-            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
-            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            _reference_lines(ax, floor, sched)
             ax.set_xscale("symlog", linthresh=1000)
             shown = sorted({_demonstrations(e) for e in demo})  # label the sizes run, not symlog's decades
             ax.set_xticks(shown, [f"{n:,}" for n in shown])
@@ -541,8 +536,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
                 (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
                 if with_temp and np.isfinite(temp).any():
                     temp_ax.plot(its, temp, color=line.get_color())
-            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
-            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            _reference_lines(ax, floor, sched)
             ax.set_ylabel("evaluation cost ($)")
             ax.set_title(f"{scenario}: SAC learning curves (mean over the seeds still running)")
             ax.legend(fontsize=6)
@@ -559,8 +553,7 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
                 its, cost, _ = _mean_curve(_curves(rs, e))
                 if its.size:
                     ax.plot(its, cost, marker=".", label=f"{e['method']} {e['mix'] or ''}".strip())
-            ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
-            ax.axhline(sched, color="tab:orange", ls=":", label=f"schedule ${sched:.2f}")
+            _reference_lines(ax, floor, sched)
             ax.set_xlabel("gradient update")
             ax.set_ylabel("evaluation cost ($)")
             ax.set_title(f"{scenario}: offline learning curves (mean over the seeds still running)")
@@ -575,10 +568,20 @@ def _demonstrations(entry: dict) -> int:
     return 0 if mix in ("empty", "none", "") else sum(int(p.partition(":")[2]) for p in mix.split(","))
 
 
+def _records_of(records: list[dict], entry: dict) -> list[dict]:
+    """The records merged into `entry` (same method and parameters; `records` of its scenario)."""
+    return [r for r in records if r["run"]["method"] == entry["method"] and r["run"]["params"] == entry["params"]]
+
+
 def _curves(records: list[dict], entry: dict) -> list[list[dict]]:
     """The evaluation curves of an entry's records."""
-    mine = (r for r in records if r["run"]["method"] == entry["method"] and r["run"]["params"] == entry["params"])
-    return [r.get("curve", []) for r in mine]
+    return [r.get("curve", []) for r in _records_of(records, entry)]
+
+
+def _reference_lines(ax, floor: float, schedule: float) -> None:
+    """The floor and the schedule's cost (USD) as labelled horizontal lines."""
+    ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
+    ax.axhline(schedule, color="tab:orange", ls=":", label=f"schedule ${schedule:.2f}")
 
 
 def _mean_curve(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
