@@ -80,6 +80,12 @@ def test_the_study_bar_moves_as_each_run_finishes(tiny_datasets, tmp_path, monke
 
 
 SLOW_SPEC = TINY_SPEC.replace("iterations = 2", "iterations = 30").replace("seeds = [0, 1]", "seeds = [0, 1, 2, 3]")
+# The same runs with the offline ones first: they finish within seconds, so a record lands early, and
+# the SAC runs after them (30 iterations) are still going when the signal comes.
+_HEAD, _SAC, _BC = SLOW_SPEC.split("[[methods]]")
+STOP_SPEC = f"{_HEAD}[[methods]]{_BC.rstrip()}\n\n[[methods]]{_SAC.rstrip()}\n".replace(
+    'buffer = ["schedule:288", "empty"]', 'buffer = "empty"'
+)
 
 
 def _ignore_sigint() -> None:
@@ -92,7 +98,7 @@ def _ignore_sigint() -> None:
     ids=["ctrl-c", "kill-int-background", "sigterm"],
 )
 def test_ctrl_c_stops_a_study_at_once_and_it_resumes(tiny_datasets, tmp_path, stop, background):
-    spec = write(tmp_path, SLOW_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = "empty"'))
+    spec = write(tmp_path, STOP_SPEC)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "sbdata.cli", "study", "run", str(spec), "--out", str(out), "--workers", "2"]
     proc = subprocess.Popen(
