@@ -23,25 +23,18 @@ from pathlib import Path
 import numpy as np
 
 from sbdata.d3rlpy_support import import_d3rlpy
-from sbdata.policies.rules import Bounds
-from sbdata.train.common import set_threads
+from sbdata.train.common import eval_config, set_threads
 from sbdata.train.offline import OfflineTrainConfig, dataset_buffer
 
 NAMES = ("water", "air")
 SWEEP = np.linspace(-1.0, 1.0, 9)
 
 
-def kelvin_per_unit(bounds: Bounds) -> np.ndarray:
-    """Kelvin per unit of normalised action, per action (half of each native range)."""
-    return np.array([bounds.water_k[1] - bounds.water_k[0], bounds.air_k[1] - bounds.air_k[0]]) / 2.0
-
-
-def common_actions(actions: np.ndarray, k: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The k commonest rows of `actions` (rounded to 1e-4) with the mask of the rows that took each."""
+def common_actions(actions: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The distinct rows of `actions` (rounded to 1e-4), commonest first, with the mask of the rows that took each."""
     rounded = actions.round(4)
     values, counts = np.unique(rounded, axis=0, return_counts=True)
-    order = np.argsort(-counts)[:k]
-    return [(values[i], np.all(rounded == values[i], axis=1)) for i in order]
+    return [(values[i], np.all(rounded == values[i], axis=1)) for i in np.argsort(-counts)]
 
 
 def probe(run: Path) -> None:
@@ -61,16 +54,14 @@ def probe(run: Path) -> None:
     algo = d3rlpy.load_learnable(str(run / "final.d3"))
     pi = algo.predict(obs)
     diff = pi - act
-    k = kelvin_per_unit(Bounds())
-    n_distinct = len(np.unique(act.round(4), axis=0))
-    print(f"\n{run.name}: {cfg.algorithm} on {cfg.scenario}, {counts}, {n_distinct} distinct actions in the data")
+    scenario = eval_config(cfg.scenario, cfg.env).resolve()
+    k = np.array([np.diff(scenario.water_bounds_k)[0], np.diff(scenario.air_bounds_k)[0]]) / 2.0  # K per unit
+    groups = common_actions(act)
+    print(f"\n{run.name}: {cfg.algorithm} on {cfg.scenario}, {counts}, {len(groups)} distinct actions in the data")
     for j, name in enumerate(NAMES):
-        print(
-            f"  {name}: policy - data {diff[:, j].mean():+.3f} (mean, {diff[:, j].mean() * k[j]:+.2f} K), "
-            f"RMS {np.sqrt(np.mean(diff[:, j] ** 2)):.3f} ({np.sqrt(np.mean(diff[:, j] ** 2)) * k[j]:.2f} K)"
-        )
-    groups = common_actions(act, 3)
-    for value, mask in groups:
+        mean, rms = diff[:, j].mean(), np.sqrt(np.mean(diff[:, j] ** 2))
+        print(f"  {name}: policy - data {mean:+.3f} (mean, {mean * k[j]:+.2f} K), RMS {rms:.3f} ({rms * k[j]:.2f} K)")
+    for value, mask in groups[:3]:
         print(f"  data action {np.round(value, 3)} ({mask.sum()} rows): policy {np.round(pi[mask].mean(0), 3)}")
     if c["algorithm"] == "bc":
         return
