@@ -14,7 +14,6 @@ import hashlib
 import json
 import sys
 from dataclasses import asdict
-from pathlib import Path
 
 import jsonschema
 from tqdm import tqdm
@@ -26,11 +25,12 @@ from sbdata.evaluate import run_episodes
 from sbdata.intervals import interval
 from sbdata.references import evaluation_dates, reference_days, scored, training_dates
 from sbdata.scenarios import held_out_seeds
+from sbdata.shipped import shipped
 from sbdata.train.common import environment_digest
 
 HELD_OUT = 10
 ADDED_LATER = ("reward_max_electricity_w",)  # EnvConfig fields newer than the first evaluation records
-SCHEMA = Path(__file__).resolve().parents[1] / "eval" / "record.schema.json"
+SCHEMA = shipped("eval") / "record.schema.json"
 
 
 def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, progress: bool = False) -> dict:

@@ -15,13 +15,14 @@ from pathlib import Path
 
 from sbdata.policies import POLICIES
 from sbdata.scenarios import HELD_OUT_MAX, HELD_OUT_SEED_BASE, SCENARIOS
+from sbdata.shipped import shipped
 
 ID_PATTERN = re.compile(r"^sbdata/(?P<scenario>[a-z0-9][a-z0-9-]*)/(?P<name>[a-z0-9][a-z0-9-]*)-v(?P<version>\d+)$")
-REPO_CATALOGUE = Path(__file__).resolve().parents[2] / "datasets"
+REPO_CATALOGUE = shipped("datasets")
 
 
 def catalogue_dir() -> Path:
-    """Where recipes and locks live: $SBDATA_CATALOGUE, else the repository's `datasets/`."""
+    """Where recipes and locks live: $SBDATA_CATALOGUE, else the shipped `datasets/` (`sbdata.shipped`)."""
     return Path(os.environ.get("SBDATA_CATALOGUE", REPO_CATALOGUE))
 
 

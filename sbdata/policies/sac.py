@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from sbdata.policies.rules import Policy
+from sbdata.shipped import shipped
 
-POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
+POLICY_DIR = shipped("policies")
 DEFAULT_SAC = "sac-sb1-summer-v1"
 
 

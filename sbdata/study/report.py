@@ -19,9 +19,10 @@ from scipy import stats
 from sbdata.intervals import interval
 from sbdata.jsonfiles import read_json, write_json, write_text_atomic
 from sbdata.references import normalised_score
+from sbdata.shipped import shipped
 from sbdata.train.offline import ALGORITHMS
 
-SCHEMA_DIR = Path(__file__).resolve().parents[2] / "eval"
+SCHEMA_DIR = shipped("eval")
 METRICS = (
     "total_cost_usd",
     "electricity_cost_usd",
