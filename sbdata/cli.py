@@ -13,6 +13,7 @@ import os
 import sys
 from pathlib import Path
 
+from sbdata.argtypes import HelpFormatter, non_negative_int, number, positive_int, seed
 from sbdata.sim.errors import SimulationError
 from sbdata.simulate import (
     POLICIES,
@@ -50,42 +51,6 @@ COLUMNS = [
 ]
 
 
-def _number(text: str) -> float:
-    """argparse type: a float as given (NaN and inf included; the simulator names them as errors)."""
-    try:
-        return float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from exc
-
-
-def _int_at_least(minimum: int):
-    """An argparse type: a whole number >= `minimum`."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from exc
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"{text!r} must be >= {minimum}")
-        return value
-
-    return parse
-
-
-_positive_int = _int_at_least(1)
-_non_negative_int = _int_at_least(0)
-
-
-class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows `(default: ...)` only for options that have a real default."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default is None or action.default is False or action.default is argparse.SUPPRESS:
-            return action.help or ""
-        return super()._get_help_string(action)
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sbdata",
@@ -102,17 +67,17 @@ def build_parser() -> argparse.ArgumentParser:
             "15-20 °C sinusoid on the local clock, 2023-07-06 00:00 US/Pacific, min-action, 1 day "
             "(about 100 s at full size)."
         ),
-        formatter_class=_HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     plan = sim.add_argument_group("floor plan (default: the generated SB1-like plan, scale 1.0, seed 0)")
     plan.add_argument("--plan", metavar="PATH.npy", help="sbsim floor plan: 0 air, 1 wall, 2 exterior; 0.1 m cells")
     plan.add_argument(
         "--scale",
-        type=_number,
+        type=number,
         metavar="S",
         help="linear scale of the generated plan (default 1.0 = full size, 126 zones; 0.15 is a quick small one)",
     )
-    plan.add_argument("--plan-seed", type=_non_negative_int, metavar="N", help="seed of the generated plan (default 0)")
+    plan.add_argument("--plan-seed", type=non_negative_int, metavar="N", help="seed of the generated plan (default 0)")
 
     weather = sim.add_argument_group("weather (default: sinusoid 288.15-293.15 K on the local clock)")
     source = weather.add_mutually_exclusive_group()
@@ -120,7 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument(
         "--sinusoid",
         nargs=2,
-        type=_number,
+        type=number,
         metavar=("LOW_K", "HIGH_K"),
         help="outdoor sinusoid in K: LOW_K at midnight, HIGH_K at noon (default 288.15 293.15)",
     )
@@ -138,19 +103,19 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ISO",
         help="start time, ISO 8601; naive times are US/Pacific local time",
     )
-    run.add_argument("--days", type=_positive_int, default=DEFAULTS.days, metavar="N", help="days of 288 steps")
+    run.add_argument("--days", type=positive_int, default=DEFAULTS.days, metavar="N", help="days of 288 steps")
     run.add_argument(
         "--steps",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help=f"run exactly N steps of 300 s instead of days x {STEPS_PER_DAY} (for quick looks)",
     )
     run.add_argument("--policy", default=DEFAULTS.policy, metavar="{" + ",".join(POLICIES) + "}", help=POLICY_HELP)
-    run.add_argument("--water", type=_number, metavar="K", help="'constant' boiler water setpoint, 273.15-373.15 K")
-    run.add_argument("--air", type=_number, metavar="K", help="'constant' AHU supply-air setpoint, 273.15-323.15 K")
+    run.add_argument("--water", type=number, metavar="K", help="'constant' boiler water setpoint, 273.15-373.15 K")
+    run.add_argument("--air", type=number, metavar="K", help="'constant' AHU supply-air setpoint, 273.15-323.15 K")
     run.add_argument(
         "--initial-temp",
-        type=_number,
+        type=number,
         default=DEFAULTS.initial_temp_k,
         metavar="K",
         help="initial temperature of every cell, K",
@@ -163,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--shuffle-seed",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=DEFAULTS.shuffle_seed,
         metavar="N",
         help="seed of the within-room air shuffle",
@@ -174,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     output.add_argument("--render", metavar="OUT.png", help="save a PNG of the temperature grid (°C)")
     output.add_argument(
         "--render-step",
-        type=_non_negative_int,
+        type=non_negative_int,
         metavar="K",
         help="grid after K steps to render (0 = initial; default: the last step)",
     )
@@ -188,7 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
             "into fans, AHU thermal, pump and gas, with CO2 and comfort violations: the paper's Table 1 "
             "deterministic rows. Costs are true costs (USD/day)."
         ),
-        formatter_class=_HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     add_env_arguments(fl)
     fl.add_argument(
@@ -207,14 +172,14 @@ def build_parser() -> argparse.ArgumentParser:
             "schedule. Writes floor/<scenario>-<digest>.json, which `sbdata floor`, the references and the "
             "'floor' policy read."
         ),
-        formatter_class=_HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     add_env_arguments(fs)
     fs.add_argument(
-        "--generations", type=_positive_int, default=150, metavar="N", help="CMA-ES generations per step size"
+        "--generations", type=positive_int, default=150, metavar="N", help="CMA-ES generations per step size"
     )
-    fs.add_argument("--popsize", type=_positive_int, metavar="N", help="CMA-ES population (default: cma's, 15)")
-    fs.add_argument("--seed", type=_non_negative_int, default=1, metavar="N", help="CMA-ES seed")
+    fs.add_argument("--popsize", type=positive_int, metavar="N", help="CMA-ES population (default: cma's, 15)")
+    fs.add_argument("--seed", type=seed, default=1, metavar="N", help="CMA-ES seed")
     fs.add_argument("--no-grid", action="store_true", help="skip the grid-fidelity confirmation")
     fs.add_argument("--out", metavar="DIR", help="where floor/ goes (default: the cache, ~/.cache/sbdata)")
     fz = commands.add_parser(
@@ -225,7 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
             "start under four policies, fit the zone network to them, rerun each day at zone fidelity and "
             "report zone-temperature RMSE and daily cost and CO2 against the grid."
         ),
-        formatter_class=_HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     fz.add_argument(
         "scenarios", nargs="+", metavar="SCENARIO", help="scenarios sharing one plan (e.g. sb1-summer sb1-winter)"
@@ -236,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument("--work", metavar="DIR", help="keep recorded grid days here and reuse them")
     fz.add_argument(
         "--modes",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=0,
         metavar="N",
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
@@ -249,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
         "each zone's thermostat at random, so neighbouring zones heat independently (a third grid run a date)",
     )
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
-    fz.add_argument("--plan-scale", type=_number, metavar="S", help="linear scale of the generated plan (default 1.0)")
+    fz.add_argument("--plan-scale", type=number, metavar="S", help="linear scale of the generated plan (default 1.0)")
     ev = commands.add_parser(
         "evaluate",
         help="score any agent on a scenario's evaluation day and held-out days, and write its record",
@@ -262,12 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
             "(or path/to/file.py:callable) mapping one observation (F,) to one action (2,) in [-1, 1]. .d3 and .zip "
             "files are pickles: evaluate only files you trust."
         ),
-        formatter_class=_HelpFormatter,
+        formatter_class=HelpFormatter,
     )
     ev.add_argument("policy", metavar="POLICY")
     add_env_arguments(ev)
     ev.add_argument("--observation", choices=("sbsim", "fourier"), default="sbsim", help="observation set")
-    ev.add_argument("--held-out", type=_positive_int, default=10, metavar="N", help="held-out occupancy seeds")
+    ev.add_argument("--held-out", type=positive_int, default=10, metavar="N", help="held-out occupancy seeds")
     ev.add_argument("--name", help="the agent's name in the leaderboard (default: the file or callable name)")
     ev.add_argument(
         "--out", metavar="RECORD.json", help="where to write the record (default: runs/evaluate/<run id>.json)"
@@ -416,7 +381,7 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--plan-scale",
-        type=_number,
+        type=number,
         metavar="S",
         help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and a fit-zone",
     )

@@ -53,3 +53,11 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 def write_json(path: str | Path, value, sort_keys: bool = True) -> None:
     """`value` as indented JSON in `path`, atomically."""
     write_text_atomic(path, json.dumps(value, indent=2, sort_keys=sort_keys) + "\n")
+
+
+def directory_problem(path: str | Path) -> str | None:
+    """Why `path` cannot be (or become) a directory: it, or a folder above it, is a file. None if it can."""
+    for p in (Path(path), *Path(path).parents):
+        if p.exists():
+            return None if p.is_dir() else f"{p} is a file, not a directory"
+    return None

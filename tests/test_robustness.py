@@ -185,6 +185,42 @@ def test_trainer_settings_are_checked(kwargs, message):
         SACTrainConfig(**kwargs)
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--seed", "-1"], "argument --seed: '-1' must be >= 0"),
+        (["--seed", str(2**32)], "argument --seed: '4294967296' must be <= 4294967295"),
+        (["--reward-weights", "a", "1", "1"], "argument --reward-weights: 'a' is not a number"),
+        (["--water-bounds", "300", "abc"], "argument --water-bounds: 'abc' is not a number"),
+        (["--eval-every", "0"], "argument --eval-every: '0' must be >= 1"),
+    ],
+)
+def test_train_flags_name_themselves_before_anything_is_built(tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as e:  # argparse's own message: usage, then "sbdata train sac: error: ..."
+        main(["train", "sac", "--run-dir", str(tmp_path / "run"), *argv])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and f"sbdata train sac: error: {message}" in err and "Traceback" not in err, err
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(TrainingError, match=r"seed must be a whole number in \[0, 2\*\*32 - 1\], got -1"):
+        SACTrainConfig(seed=-1)
+
+
+def test_an_output_folder_that_is_a_file_is_named_before_any_work(tiny_datasets, tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    spec = write(tmp_path, TINY_SPEC)
+    called = []
+    monkeypatch.setattr(runner, "ensure_datasets", lambda *a, **k: called.append("datasets"))
+    for argv in (
+        ["study", "run", str(spec), "--out", str(a_file / "sub")],
+        ["study", "run", str(spec), "--out", str(tmp_path / "out"), "--report", str(a_file)],
+        ["study", "report", str(ROOT / "eval" / "converged"), "--out", str(a_file)],
+        ["datasets", "pack", "sbdata/sb1-winter/schedule-v4", "--out", str(a_file)],
+    ):
+        assert f"{a_file} is a file, not a directory" in error_of(capsys, *argv)
+    assert not called and not (tmp_path / "out").exists() and a_file.read_text() == "not a folder"
+
+
 @pytest.mark.parametrize("name", ["config.json", "metrics.jsonl", "reference.json"])
 def test_corrupt_run_files_are_named(tiny_datasets, tmp_path, capsys, name):
     run_dir = tmp_path / "run"

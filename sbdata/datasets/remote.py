@@ -30,6 +30,7 @@ from pathlib import Path, PurePosixPath
 from sbdata.datasets.generate import dataset_dir, install_dir, minari_root, staging_dir
 from sbdata.datasets.locks import compare, file_digests, read_lock
 from sbdata.datasets.recipes import DatasetError, get_recipe, parse_id
+from sbdata.jsonfiles import directory_problem
 
 INDEX_NAME = "index.json"
 TIMEOUT_S = 60.0
@@ -42,6 +43,8 @@ def _archive_name(dataset_id: str) -> str:
 
 def pack(dataset_id: str, out_dir: str | Path) -> dict:
     """Write a reproducible archive of the installed dataset under `out_dir` and add it to `out_dir/index.json`."""
+    if problem := directory_problem(out_dir):
+        raise DatasetError(f"pack directory {out_dir}: {problem}")
     src = dataset_dir(dataset_id)
     if not (src / "data" / "metadata.json").exists():
         raise DatasetError(

@@ -6,6 +6,9 @@ import argparse
 import json
 from pathlib import Path
 
+from sbdata.argtypes import positive_int
+from sbdata.jsonfiles import directory_problem
+
 
 def add_parser(commands) -> None:
     st = commands.add_parser("study", help="run a buffer-mix study from a spec, and report its leaderboard")
@@ -13,7 +16,9 @@ def add_parser(commands) -> None:
     run = sub.add_parser("run", help="expand a spec (eval/*.toml) into runs and execute them, resumably")
     run.add_argument("spec", help="study spec, e.g. eval/smoke.toml")
     run.add_argument("--out", help="results directory (default: runs/study-<name>)")
-    run.add_argument("--workers", type=int, default=2, help="parallel worker processes (one torch thread each)")
+    run.add_argument(
+        "--workers", type=positive_int, default=2, help="parallel worker processes (one torch thread each)"
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("local", "ray"), default="local")
     run.add_argument("--ray-address", help="an existing Ray cluster (default: start a local one)")
@@ -39,10 +44,12 @@ def add_parser(commands) -> None:
 def run(args: argparse.Namespace) -> int:
     from sbdata.study.report import report
     from sbdata.study.runner import run_study
-    from sbdata.study.spec import read_spec
+    from sbdata.study.spec import StudySpecError, read_spec
 
     if args.study_command == "run":
         out = Path(args.out) if args.out else Path("runs") / f"study-{read_spec(args.spec).name}"
+        if args.report and (problem := directory_problem(args.report)):  # found now, not after the study
+            raise StudySpecError(f"--report {args.report}: {problem}")
         result = run_study(
             args.spec,
             out,

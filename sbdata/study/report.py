@@ -17,7 +17,7 @@ import numpy as np
 from scipy import stats
 
 from sbdata.intervals import interval
-from sbdata.jsonfiles import read_json, write_json, write_text_atomic
+from sbdata.jsonfiles import directory_problem, read_json, write_json, write_text_atomic
 from sbdata.references import normalised_score
 from sbdata.shipped import shipped
 from sbdata.train.offline import ALGORITHMS
@@ -664,6 +664,8 @@ def report(results: str | Path, out: str | Path, extra_records: list[str | Path]
     study's. `out` also gets study.json and the merged records, so it can be reported again on its own.
     """
     results, out = Path(results), Path(out)
+    if problem := directory_problem(out):
+        raise ValueError(f"report directory {out}: {problem}")
     if not (results / "study.json").exists():
         raise ValueError(f"{results} is not a study results directory (no study.json)")
     for path in extra_records:

@@ -32,7 +32,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 import sbdata
-from sbdata.jsonfiles import read_json, read_jsonl, write_json
+from sbdata.jsonfiles import directory_problem, read_json, read_jsonl, write_json
 from sbdata.study.spec import RunSpec, StudySpec, StudySpecError, read_spec
 
 TIME_PARTS = ("collect_s", "update_s", "eval_s")  # an iteration's own seconds in metrics.jsonl
@@ -213,6 +213,8 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
     have changed since: their records would mix with new ones), then set it up."""
     spec = read_spec(spec_path)
     out = Path(out_dir)
+    if problem := directory_problem(out):
+        raise StudySpecError(f"results directory {out}: {problem}")
     marker = out / "study.json"
     envs = environments(spec)
     old = read_json(marker, "study marker") if marker.exists() else None

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from sbdata.argtypes import HelpFormatter, number, positive_int, seed
 from sbdata.train.offline import ALGORITHMS, OfflineTrainConfig, train_offline
 from sbdata.train.online import SACTrainConfig, train_sac
 
@@ -24,11 +25,11 @@ def _env_keywords(args: argparse.Namespace) -> dict:
     if args.observation != "sbsim":
         env["observation"] = args.observation
     if args.reward_weights:
-        env["reward_weights"] = [float(w) for w in args.reward_weights]
+        env["reward_weights"] = list(args.reward_weights)
     if args.reward_weights_unoccupied:
-        env["reward_weights_unoccupied"] = [float(w) for w in args.reward_weights_unoccupied]
+        env["reward_weights_unoccupied"] = list(args.reward_weights_unoccupied)
     if args.water_bounds:
-        env["water_bounds_k"] = [float(v) for v in args.water_bounds]
+        env["water_bounds_k"] = list(args.water_bounds)
     return env
 
 
@@ -38,19 +39,24 @@ def add_parser(commands) -> None:
     tr = commands.add_parser("train", help="train SAC online from a buffer mix, or CQL/IQL/TD3+BC/BC offline")
     sub = tr.add_subparsers(dest="algorithm", metavar="ALGORITHM", required=True)
     for name in ("sac", *ALGORITHMS):
-        p = sub.add_parser(name, help=f"train {name.upper()}", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        p = sub.add_parser(name, help=f"train {name.upper()}", formatter_class=HelpFormatter)
         p.add_argument("--run-dir", required=True, help="run directory (config, metrics.jsonl, checkpoints, summary)")
         add_env_arguments(p)
         p.add_argument("--observation", default="sbsim", choices=("sbsim", "fourier"))
-        p.add_argument("--reward-weights", nargs=3, metavar=("W_P", "W_E", "W_C"), help="productivity, cost, carbon")
+        p.add_argument(
+            "--reward-weights", nargs=3, type=number, metavar=("W_P", "W_E", "W_C"), help="productivity, cost, carbon"
+        )
         p.add_argument(
             "--reward-weights-unoccupied",
             nargs=3,
+            type=number,
             metavar=("W_P", "W_E", "W_C"),
             help="time-adaptive weights for the steps with nobody in the building",
         )
-        p.add_argument("--water-bounds", nargs=2, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K")
-        p.add_argument("--gamma", type=float, default=0.99)
+        p.add_argument(
+            "--water-bounds", nargs=2, type=number, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K"
+        )
+        p.add_argument("--gamma", type=number, default=0.99)
         p.add_argument(
             "--stop-when-converged",
             action="store_true",
@@ -59,23 +65,23 @@ def add_parser(commands) -> None:
         p.add_argument(
             "--env-discount", choices=("coupled", "ignore"), default="coupled" if name == "sac" else "ignore"
         )
-        p.add_argument("--seed", type=int, default=0)
-        p.add_argument("--batch-size", type=int, default=256)
-        p.add_argument("--eval-every", type=int, default=5 if name == "sac" else 1000)
+        p.add_argument("--seed", type=seed, default=0, help="seed of every random draw (0 to 2**32 - 1)")
+        p.add_argument("--batch-size", type=positive_int, default=256)
+        p.add_argument("--eval-every", type=positive_int, default=5 if name == "sac" else 1000)
         if name == "sac":
             p.add_argument(
                 "--buffer", default="schedule:1440", help="initial buffer, e.g. schedule:1440,min-action:2880 or empty"
             )
-            p.add_argument("--iterations", type=int, default=200)
-            p.add_argument("--updates-per-iteration", type=int, default=200)
-            p.add_argument("--checkpoint-every", type=int, default=10)
+            p.add_argument("--iterations", type=positive_int, default=200)
+            p.add_argument("--updates-per-iteration", type=positive_int, default=200)
+            p.add_argument("--checkpoint-every", type=positive_int, default=10)
             p.add_argument(
                 "--publish", metavar="NAME", help="copy the final policy to policies/NAME with a policy card"
             )
         else:
             p.add_argument("--dataset", default="schedule:0.5,random:0.5", help="dataset mix by fractions or counts")
-            p.add_argument("--total", type=int, default=50_000, help="transitions for a fraction mix")
-            p.add_argument("--updates", type=int, default=10_000)
+            p.add_argument("--total", type=positive_int, default=50_000, help="transitions for a fraction mix")
+            p.add_argument("--updates", type=positive_int, default=10_000)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from sbdata import references
+from sbdata.argtypes import SEED_MAX
 from sbdata.env import ENV_DISCOUNT, EnvConfig, make_config
 from sbdata.evaluate import run_episodes
 from sbdata.jsonfiles import read_json, read_jsonl, write_json, write_text_atomic
@@ -23,7 +24,7 @@ class TrainingInterrupted(KeyboardInterrupt):
 
 
 def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
-    """The checks every trainer config shares: the discount coupling, gamma, and counts >= 1."""
+    """The checks every trainer config shares: the discount coupling, gamma, counts >= 1 and the seed."""
     if cfg.env_discount not in ("coupled", "ignore"):
         raise TrainingError(f"env_discount must be 'coupled' or 'ignore', got {cfg.env_discount!r}")
     if isinstance(cfg.gamma, bool) or not isinstance(cfg.gamma, int | float) or not 0.0 < cfg.gamma <= 1.0:
@@ -34,6 +35,8 @@ def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or not 0 <= cfg.seed <= SEED_MAX:
+        raise TrainingError(f"seed must be a whole number in [0, 2**32 - 1], got {cfg.seed!r}")
 
 
 def effective_gamma(gamma: float, env_discount: str) -> float:
