@@ -75,11 +75,16 @@ def _check_observation_shape(agent: str, expected: tuple, got: int, config: EnvC
         )
 
 
-def load_agent(spec: str, config: EnvConfig, n_features: int) -> Agent:
-    """The agent `spec` names (see the module docstring), checked against `n_features` observations."""
+def load_agent(spec: str, config: EnvConfig, n_features: int, setpoints: tuple[float, float] | None = None) -> Agent:
+    """The agent `spec` names (see the module docstring), checked against `n_features` observations;
+    `setpoints` (water, air K) are the "constant" policy's, and only its."""
     path = Path(spec)
+    if spec == "constant" and (setpoints is None or None in setpoints):
+        raise AgentError("policy 'constant' needs both of its setpoints: --water K --air K")
+    if spec != "constant" and setpoints is not None:
+        raise AgentError(f"--water / --air are the setpoints of the 'constant' policy only, not of {spec!r}")
     if spec in POLICIES:
-        return _rule(spec, config)
+        return _rule(spec, config, setpoints)
     if path.suffix == ".d3":
         return _d3rlpy(spec, _existing(path), config, n_features)
     if path.suffix == ".zip":
@@ -105,14 +110,24 @@ def _existing(path: Path) -> Path:
     return path
 
 
-def _rule(name: str, config: EnvConfig) -> Agent:
-    """A built-in policy; the SAC ones carry their checkpoint's path and sha256 (from its card)."""
+def _rule(name: str, config: EnvConfig, setpoints: tuple[float, float] | None = None) -> Agent:
+    """A built-in policy; the SAC ones carry their checkpoint's path and sha256 (from its card), and
+    "constant" its setpoints in its spec and name (so that two constants are two agents)."""
     from sbdata.policies.sac import DEFAULT_SAC
     from sbdata.references import rule_policy
 
     if name.startswith("sac"):
         card, checkpoint = read_card(DEFAULT_SAC)
         return Agent(name, "policy-dir", name, str(checkpoint), card["sha256"], rule_policy(name, config))
+    if setpoints is not None:
+        try:
+            act = rule_policy(name, config, setpoints=setpoints)
+        except ValueError as exc:
+            raise AgentError(str(exc)) from exc
+        water, air = setpoints
+        return Agent(
+            f"constant --water {water:g} --air {air:g}", "rule", f"constant-{water:g}-{air:g}", None, None, act
+        )
     return Agent(spec=name, kind="rule", name=name, path=None, sha256=None, act=rule_policy(name, config))
 
 

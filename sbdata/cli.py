@@ -223,9 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
             "occupancy seeds, score each day against its floor, schedule and random days, print the cost split, "
             "comfort and gap to the floor, and write a record (eval/record.schema.json) that `sbdata study report "
             "--add` merges into a leaderboard. POLICY: a built-in policy name (schedule, min-action, random, sac, "
-            "...), a d3rlpy .d3 file, a stable-baselines3 .zip, a policy folder with a card.json, or module:callable "
-            "(or path/to/file.py:callable) mapping one observation (F,) to one action (2,) in [-1, 1]. .d3 and .zip "
-            "files are pickles: evaluate only files you trust."
+            "constant with --water K --air K, ...), a d3rlpy .d3 file, a stable-baselines3 .zip, a policy folder "
+            "with a card.json, or module:callable (or path/to/file.py:callable) mapping one observation (F,) to one "
+            "action (2,) in [-1, 1]. .d3 and .zip files are pickles: evaluate only files you trust."
         ),
         formatter_class=HelpFormatter,
     )
@@ -233,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_env_arguments(ev)
     ev.add_argument("--observation", choices=("sbsim", "fourier"), default="sbsim", help="observation set")
     ev.add_argument("--held-out", type=positive_int, default=10, metavar="N", help="held-out occupancy seeds")
+    ev.add_argument("--water", type=number, metavar="K", help="the 'constant' policy's boiler water setpoint")
+    ev.add_argument("--air", type=number, metavar="K", help="the 'constant' policy's AHU supply-air setpoint")
     ev.add_argument("--name", help="the agent's name in the leaderboard (default: the file or callable name)")
     ev.add_argument(
         "--out", metavar="RECORD.json", help="where to write the record (default: runs/evaluate/<run id>.json)"
@@ -518,7 +520,8 @@ def evaluate(args: argparse.Namespace) -> int:
         if not Path(args.out).resolve().parent.is_dir():
             raise ValueError(f"cannot write --out {args.out!r}: its directory does not exist")
     n_features = EnvCore(config, batch=1).observation_space.shape[0]
-    agent = load_agent(args.policy, config, n_features)
+    setpoints = None if args.water is None and args.air is None else (args.water, args.air)
+    agent = load_agent(args.policy, config, n_features, setpoints)
     if args.name:
         agent.name = args.name
     record = evaluate_agent(agent, config, args.held_out, progress=sys.stderr.isatty())

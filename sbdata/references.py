@@ -22,11 +22,13 @@ from sbdata.sim.clock import utc_offset_hours
 RANDOM_SEEDS = 5  # policy seeds 0..4 of the random reference, one episode each on the evaluation day
 
 
-def rule_policy(name: str, config: EnvConfig, seed: int = 0):
-    """A built-in policy for `config`'s action bounds and clock."""
+def rule_policy(name: str, config: EnvConfig, seed: int = 0, setpoints: tuple[float, float] | None = None):
+    """A built-in policy for `config`'s action bounds and clock; `setpoints` (water, air K) for "constant"."""
     sc = config.resolve()
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
-    return make_policy(name, bounds, seed=seed, utc_offset_h=utc_offset_hours(sc.start_utc), config=config)
+    water_k, air_k = setpoints or (None, None)
+    return make_policy(name, bounds, seed=seed, utc_offset_h=utc_offset_hours(sc.start_utc), water_k=water_k,
+                       air_k=air_k, config=config)  # fmt: skip
 
 
 def mean_day(days: list[DayTotals]) -> dict:

@@ -132,6 +132,25 @@ def test_bad_agents_are_named_and_write_nothing(tiny_env, tmp_path, capsys, monk
     assert not (tmp_path / "runs").exists()
 
 
+def test_a_constant_policy_takes_its_setpoints_and_each_pair_is_its_own_agent(tiny_env, tmp_path, capsys):
+    warm = evaluate(capsys, "constant", tmp_path / "warm.json", "--water", "330", "--air", "295")
+    cool = evaluate(capsys, "constant", tmp_path / "cool.json", "--water", "330", "--air", "287.5")
+    assert warm["policy"]["spec"] == "constant --water 330 --air 295" and warm["run"]["method"] == "constant-330-295"
+    assert warm["run"]["run_id"] != cool["run"]["run_id"]
+    assert warm["summary"]["evaluation_day"]["total_cost_usd"] != cool["summary"]["evaluation_day"]["total_cost_usd"]
+    for policy, extra, message in [
+        ("constant", [], "needs both of its setpoints: --water K --air K"),
+        ("constant", ["--air", "290"], "needs both of its setpoints"),
+        ("constant", ["--water", "400", "--air", "290"], r"\(400.0, 290.0\) K are outside the action bounds"),
+        ("schedule", ["--air", "290"], "setpoints of the 'constant' policy only, not of 'schedule'"),
+    ]:
+        with pytest.raises(SystemExit):
+            main(["evaluate", policy, *TINY_ARGS, "--out", str(tmp_path / "bad.json"), *extra])
+        err = capsys.readouterr().err
+        assert err.startswith("sbdata: error: ") and __import__("re").search(message, err), err
+    assert not (tmp_path / "bad.json").exists()
+
+
 def test_observation_shape_mismatch_is_named(tiny_datasets, tmp_path, capsys):
     from sbdata.train.offline import OfflineTrainConfig, train_offline
 
