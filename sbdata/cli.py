@@ -388,6 +388,12 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="linear scale of the generated plan (default 1.0); other scales need --uncalibrated and a fit-zone",
     )
     parser.add_argument(
+        "--weather",
+        metavar="CSV",
+        help="an sbsim-format replay file (Time YYYYMMDD-HHMM UTC, TempF) in place of the scenario's weather; a "
+        "calibrated scenario spins up its reset field under it on the grid first (minutes, then cached)",
+    )
+    parser.add_argument(
         "--reset",
         choices=("operational", "conditioned"),
         help="the calibrated reset field: two weeks of the building's own operation (default), or sbdata 0.1's "
@@ -405,6 +411,7 @@ def env_config(args: argparse.Namespace):
         calibrated=False if args.uncalibrated else None,
         reset=args.reset,
         plan_scale=args.plan_scale,
+        weather_csv=args.weather,
     )
 
 

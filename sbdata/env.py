@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from pathlib import Path
 from zoneinfo import ZoneInfo
 
 import gymnasium as gym
@@ -79,7 +80,9 @@ class EnvConfig:
     (productivity, energy cost, carbon). reward_weights_unoccupied: time-adaptive weights for the
     steps with nobody in the building (None: reward_weights at every step). reward_max_electricity_w: the
     electricity rate (W) at which the reward's cost and carbon terms are capped and reach 1.
-    observation: "sbsim" (53) or "fourier" (61).
+    observation: "sbsim" (53) or "fourier" (61). weather_csv: an sbsim-format replay file (Time as
+    YYYYMMDD-HHMM UTC, TempF) in place of the scenario's weather; a calibrated scenario spins its reset
+    field up on the grid under that weather at the first reset (minutes at full size, then cached).
     water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
     setpoint to the outdoor temperature, flagged in info["water_clipped"]).
     """
@@ -98,6 +101,7 @@ class EnvConfig:
     reward_weights: tuple[float, float, float] | None = None
     reward_weights_unoccupied: tuple[float, float, float] | None = None
     reward_max_electricity_w: float | None = None
+    weather_csv: str | None = None
     env_discount: float = ENV_DISCOUNT
     water_below_outside: str = "raise"
     occupancy_normalization: float = 125.0
@@ -115,6 +119,7 @@ class EnvConfig:
             ("water_bounds_k", "water_bounds_k"),
             ("air_bounds_k", "air_bounds_k"),
             ("reward_max_electricity_w", "reward_max_electricity_w"),
+            ("weather_csv", "weather_csv"),
         ):
             value = getattr(self, key)
             if value is not None:
@@ -124,6 +129,8 @@ class EnvConfig:
             isinstance(scale, bool) or not isinstance(scale, int | float) or not (np.isfinite(scale) and scale > 0)
         ):
             raise ScenarioError(f"plan_scale must be a positive finite number, got {scale!r}")
+        if self.weather_csv is not None and not Path(self.weather_csv).is_file():
+            raise ScenarioError(f"weather_csv {self.weather_csv!r} is not a file")
         sc = get_scenario(self.scenario, **changes)
         cap = sc.reward_max_electricity_w
         if isinstance(cap, bool) or not isinstance(cap, int | float) or not (np.isfinite(cap) and cap > 0):

@@ -203,7 +203,7 @@ def scenario_digest(config: EnvConfig) -> str:
         default = f.default if f.default_factory is MISSING else f.default_factory()
         value = getattr(sc, f.name)
         if f.name not in NOT_DIGESTED and (default is MISSING or value != default):
-            settings[f.name] = value
+            settings[f.name] = sc.weather_key() if f.name == "weather_csv" else value  # a replay file by its bytes
     params = zone_params_path(sc)
     text = json.dumps([settings, params.read_bytes().hex() if params else None], sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -94,6 +94,19 @@ class Scenario:
     def plan(self) -> np.ndarray:
         return generate_sb1_plan(self.plan_seed, self.plan_scale, layout=self.layout())
 
+    def weather_key(self) -> str:
+        """Names the weather: a replay file by the sha256 of its bytes (not its path), the daily model by
+        its range and seed, the sinusoid by its range (K)."""
+        if self.weather_csv is not None:
+            try:
+                digest = hashlib.sha256(Path(self.weather_csv).read_bytes()).hexdigest()
+            except OSError as exc:
+                raise ScenarioError(f"weather file {self.weather_csv!r} cannot be read: {exc}") from exc
+            return f"replay-{digest[:12]}"
+        if self.weather_model == "daily":
+            return f"daily{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}-seed{self.weather_seed}"
+        return f"sin{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}"
+
     def weather(self) -> Weather:
         if self.weather_csv is not None:
             return ReplayWeather.from_csv(self.weather_csv)
@@ -137,9 +150,7 @@ class Scenario:
         """Names the reset field: plan, weather, start and spin-up settings."""
         if not self.calibrated:
             return f"uniform{self.uniform_reset_k:g}"
-        weather = self.weather_csv or f"sin{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}"
-        if self.weather_model == "daily" and self.weather_csv is None:
-            weather = f"daily{self.sinusoid_k[0]:g}-{self.sinusoid_k[1]:g}-seed{self.weather_seed}"
+        weather = self.weather_key()
         if self.run_start is not None:
             text = (
                 f"{self.plan_key()}|{weather}|run {self.run_start}+{self.run_days}|{self.spinup_policy}|"

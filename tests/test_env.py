@@ -220,6 +220,42 @@ def test_bad_keywords_are_named(tiny_env, kwargs, message):
         SB1Env(**{**tiny_env, **kwargs})
 
 
+def test_an_env_replays_a_weather_file_named_by_its_bytes(tiny_env, weather_csv, tmp_path):
+    from sbdata.cli import build_parser, env_config
+    from sbdata.env import make_config
+    from sbdata.sim.weather import ReplayWeather
+    from sbdata.train.common import environment_digest
+
+    warmer = tmp_path / "warmer.csv"  # the same file with every TempF (its last column) 9 °F = 5 K higher
+    lines = weather_csv.read_text().splitlines()
+    assert lines[0].split(",")[-1] == "TempF"
+
+    def warm(line: str) -> str:
+        rest, temp_f = line.rsplit(",", 1)
+        return f"{rest},{float(temp_f) + 9.0}"
+
+    warmer.write_text("\n".join([lines[0], *(warm(line) for line in lines[1:])]) + "\n")
+    same = tmp_path / "same.csv"
+    same.write_bytes(weather_csv.read_bytes())
+
+    def outside(path) -> tuple[float, float]:
+        env = SB1Env(**tiny_env, weather_csv=None if path is None else str(path))
+        env.reset(seed=0)
+        info = [env.step(MIN)[4] for _ in range(3)][-1]
+        return info["outside_temp_k"], info["time_utc"]
+
+    (t_moffett, when), (t_warmer, _) = outside(weather_csv), outside(warmer)
+    assert t_moffett == pytest.approx(float(ReplayWeather.from_csv(weather_csv).temperature(np.array([when]))[0]))
+    assert t_warmer == pytest.approx(t_moffett + 5.0)
+    assert abs(t_moffett - outside(None)[0]) > 0.1, "the scenario's own sinusoid gives another temperature"
+    digest = lambda p: environment_digest(make_config(**tiny_env, weather_csv=str(p)))  # noqa: E731
+    assert digest(weather_csv) == digest(same) != digest(warmer) != environment_digest(make_config(**tiny_env))
+    with pytest.raises(ScenarioError, match="weather_csv .*missing.csv' is not a file"):
+        SB1Env(**tiny_env, weather_csv=str(tmp_path / "missing.csv"))
+    args = build_parser().parse_args(["evaluate", "schedule", "--weather", str(weather_csv)])
+    assert env_config(args).weather_csv == str(weather_csv)
+
+
 def test_water_below_outside_raises_or_clips(tiny_env):
     """The paper's 290 K case: the water setpoint drops under the 15-20 °C outdoor air."""
     low = {"water_bounds_k": (290.0, 355.0)}

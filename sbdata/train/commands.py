@@ -22,6 +22,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["reset"] = args.reset
     if args.plan_scale is not None:
         env["plan_scale"] = args.plan_scale
+    if args.weather is not None:
+        env["weather_csv"] = args.weather
     if args.observation != "sbsim":
         env["observation"] = args.observation
     if args.reward_weights:

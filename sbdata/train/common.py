@@ -61,6 +61,8 @@ def environment_digest(config: EnvConfig) -> str:
 
     sc = config.resolve()
     settings = {k: v for k, v in asdict(sc).items() if k != "description"}
+    if sc.weather_csv is not None:  # a replay file by its bytes, not its path
+        settings["weather_csv"] = sc.weather_key()
     params = zone_params_path(sc) if config.fidelity == "zone" else None
     network = hashlib.sha256(params.read_bytes()).hexdigest() if params else None
     text = json.dumps([settings, config.fidelity, network], sort_keys=True, default=str)
