@@ -65,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
             "print per-day totals: costs (USD), CO2 (kg), energy by device (kWh) and comfort violations "
             "(% of occupied zone-steps). Built-in default: the generated SB1-like plan at full size, a "
             "15-20 °C sinusoid on the local clock, 2023-07-06 00:00 US/Pacific, min-action, 1 day "
-            "(about 100 s at full size)."
+            "(about 0.04 s a step at full size, 12 s a day, on an idle core of the project's machine; "
+            "docs/validation.md)."
         ),
         formatter_class=HelpFormatter,
     )
@@ -184,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     fs.add_argument("--out", metavar="DIR", help="where floor/ goes (default: the cache, ~/.cache/sbdata)")
     fz = commands.add_parser(
         "fit-zone",
-        help="fit the zone fidelity of a scenario's plan to grid-fidelity runs (takes about half an hour)",
+        help="fit the zone fidelity of a scenario's plan to grid-fidelity runs (5-25 minutes a scenario at full size)",
         description=(
             "Record one grid-fidelity day per scenario from its reset field and one from a uniform 294 K "
             "start under four policies, fit the zone network to them, rerun each day at zone fidelity and "

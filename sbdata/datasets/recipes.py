@@ -98,7 +98,7 @@ def parse_id(dataset_id: str) -> dict:
     if m is None:
         raise DatasetError(
             f"malformed dataset id {dataset_id!r}: ids look like sbdata/<scenario>/<policy>-v<N>, "
-            "e.g. sbdata/sb1-summer/schedule-v1"
+            "e.g. sbdata/sb1-summer/schedule-v3"
         )
     return m.groupdict()
 
