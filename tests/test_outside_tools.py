@@ -179,9 +179,9 @@ def test_d3rlpy_and_gym_print_nothing_over_our_output(tiny_datasets, tmp_path):
 
 def test_superseded_ids_say_so(monkeypatch, tmp_path):
     from sbdata.datasets import DatasetError
-    from sbdata.datasets.recipes import REPO_CATALOGUE
+    from sbdata.datasets.recipes import SHIPPED_CATALOGUE
 
-    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(SHIPPED_CATALOGUE))
     recipe = sd.get_recipe("sbdata/sb1-summer/schedule-v1")
     assert recipe.superseded_by == "sbdata/sb1-summer/schedule-v2"
     assert sd.get_recipe("sbdata/sb1-summer/schedule-v2").superseded_by == "sbdata/sb1-summer/schedule-v3"

@@ -107,9 +107,9 @@ def test_grid_expansion(tiny_datasets, tmp_path):
 @pytest.fixture()
 def real_catalogue(monkeypatch):
     """The repository's catalogue (another fixture may have pointed SBDATA_CATALOGUE at a tiny one)."""
-    from sbdata.datasets.recipes import REPO_CATALOGUE
+    from sbdata.datasets.recipes import SHIPPED_CATALOGUE
 
-    monkeypatch.setenv("SBDATA_CATALOGUE", str(REPO_CATALOGUE))
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(SHIPPED_CATALOGUE))
 
 
 def test_methods_narrow_scenarios_and_override_the_budget(tmp_path, real_catalogue):

@@ -18,12 +18,12 @@ from sbdata.scenarios import HELD_OUT_MAX, HELD_OUT_SEED_BASE, SCENARIOS
 from sbdata.shipped import shipped
 
 ID_PATTERN = re.compile(r"^sbdata/(?P<scenario>[a-z0-9][a-z0-9-]*)/(?P<name>[a-z0-9][a-z0-9-]*)-v(?P<version>\d+)$")
-REPO_CATALOGUE = shipped("datasets")
+SHIPPED_CATALOGUE = shipped("datasets")
 
 
 def catalogue_dir() -> Path:
     """Where recipes and locks live: $SBDATA_CATALOGUE, else the shipped `datasets/` (`sbdata.shipped`)."""
-    return Path(os.environ.get("SBDATA_CATALOGUE", REPO_CATALOGUE))
+    return Path(os.environ.get("SBDATA_CATALOGUE", SHIPPED_CATALOGUE))
 
 
 RECIPE_KEYS = {
