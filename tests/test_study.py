@@ -368,3 +368,45 @@ def test_buffer_bias_statistics_and_figures(tmp_path):
     assert 0 < r["min_detectable_usd"] < r["difference_usd"] and r["converged"] == [3, 5]
     paths = figures(entries, records, {}, tmp_path)
     assert {p.name for p in paths} >= {"sb1-winter-demonstrations.png", "sb1-winter-learning-curves.png"}
+
+
+def test_buffer_bias_bounds_permutation_p_and_equal_training():
+    import numpy as np
+    from scipy import stats
+
+    from sbdata.study.report import buffer_bias, merge
+
+    empty = [105.0, 106.0, 104.5, 105.5, 106.5]
+    filled = [107.0, 108.0, 107.5, 106.5, 108.5]
+    large = [105.0, 104.0, 106.0, 105.5, 104.5]
+    records = [_record("sac-empty", "empty", s, c) for s, c in enumerate(empty)]
+    records += [_record("sac-1440", "schedule:1440", s, c) for s, c in enumerate(filled)]
+    records += [_record("sac-14400", "schedule:14400", s, c) for s, c in enumerate(large)]
+    # one empty-buffer run stopped early: its curve ends at iteration 10, the others' at 15
+    records[0]["curve"] = [{"iteration": 5 * i, "total_cost_usd": 200.0 + i, "temperature": 0.1} for i in range(3)]
+    rows = {r["mix"]: r for r in buffer_bias(merge(records), records)["sb1-winter"]}
+    r = rows["schedule:1440"]
+    exact = stats.permutation_test(
+        (filled, empty), lambda x, y: abs(np.mean(x) - np.mean(y)), permutation_type="independent",
+        alternative="greater", n_resamples=np.inf,
+    ).pvalue  # fmt: skip
+    assert r["permutation_p"] == pytest.approx(exact)
+    se = (r["ci95_usd"][1] - r["difference_usd"]) / stats.t.ppf(0.975, r["welch_df"])
+    assert r["upper95_usd"] == pytest.approx(r["difference_usd"] + stats.t.ppf(0.95, r["welch_df"]) * se)
+    assert r["comparisons"] == 2 and r["upper95_bonferroni_usd"] == pytest.approx(
+        r["difference_usd"] + stats.t.ppf(1 - 0.05 / 2, r["welch_df"]) * se
+    )
+    # the detectable difference has power 0.8 under the noncentral t, a little above the t + t shortcut
+    crit, nc = stats.t.ppf(0.975, r["welch_df"]), r["min_detectable_usd"] / se
+    power = stats.nct.sf(crit, r["welch_df"], nc) + stats.nct.cdf(-crit, r["welch_df"], nc)
+    assert power == pytest.approx(0.8, abs=1e-6)
+    assert 1.0 < r["min_detectable_usd"] / ((crit + stats.t.ppf(0.8, r["welch_df"])) * se) < 1.05
+    # at the iteration every run reached (10): each run's mean over its evaluations up to it
+    at = r["at_common_iteration"]
+    up_to_10 = lambda c: np.mean([c + 10 - i for i in range(3)])  # noqa: E731 (the curves of `_record`)
+    want = np.mean([up_to_10(c) for c in filled]) - np.mean([201.0] + [up_to_10(c) for c in empty[1:]])
+    assert at["iteration"] == 10 and at["difference_usd"] == pytest.approx(want)
+    # two empty-buffer entries at the same budget and env: no single baseline, said so
+    twin = [_record("sac-empty-twin", "empty", s, c) for s, c in enumerate(empty)]
+    with pytest.raises(ValueError, match="2 empty-buffer SAC entries .* no single baseline"):
+        buffer_bias(merge(records + twin), records + twin)

@@ -289,21 +289,34 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, l
     for scenario, rows in (bias or {}).items():
         lines += [
             "",
-            f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI; the smallest "
-            "difference the seeds could detect at 80% power):",
+            f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI and p; exact "
+            "permutation p; one-sided 95% upper bound, plain and Bonferroni-adjusted over the m comparisons of this "
+            "leaderboard; the smallest difference the seeds could detect at 80% power, at their observed spread; "
+            "the difference at the iteration every run of both groups reached):",
             "",
             "| pre-filled | budget | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
-            "detectable $ |",
-            "|---|---|---|---|---|---|---|---|",
+            "permutation p | upper 95% $ (Bonferroni, m) | detectable $ | at iteration: difference $ [95% CI] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in rows:
             ci = "" if r["ci95_usd"] is None else f"[{r['ci95_usd'][0]:+.2f}, {r['ci95_usd'][1]:+.2f}]"
             p = "" if r["p_value"] is None else f"{r['p_value']:.3f}"
+            perm = "" if r.get("permutation_p") is None else f"{r['permutation_p']:.3f}"
+            upper = (
+                f"{r['upper95_usd']:+.2f} ({r['upper95_bonferroni_usd']:+.2f}, {r['comparisons']})"
+                if "upper95_usd" in r
+                else ""
+            )
             mde = "" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"
             conv = f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}"
+            at = r.get("at_common_iteration")
+            at_text = ""
+            if at is not None:
+                at_ci = "" if at["ci95_usd"] is None else f" [{at['ci95_usd'][0]:+.2f}, {at['ci95_usd'][1]:+.2f}]"
+                at_text = f"{at['iteration']}: {at['difference_usd']:+.2f}{at_ci}"
             lines.append(
                 f"| {r['mix']} | {r['budget']['iterations']} it | {r['n_prefilled']} / {r['n_empty']} | {conv} | "
-                f"{r['difference_usd']:+.2f} | {ci} | {p} | {mde} |"
+                f"{r['difference_usd']:+.2f} | {ci} | {p} | {perm} | {upper} | {mde} | {at_text} |"
             )
     return "\n".join(lines)
 
@@ -602,37 +615,49 @@ def _mean_curve(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray, np.nd
     return its, cost, temp
 
 
-def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict]]:
-    """Per scenario: each pre-filled plain-SAC entry minus the empty-buffer one at the same budget.
+PERMUTATIONS_MAX = 200_000  # more splits than this: a seeded sample of them (`_permutation_p`)
 
-    The difference of the converged costs (USD) with a Welch 95% interval and p-value, and the smallest
-    difference the design could detect (two-sided alpha 0.05, power 0.8, from the seeds' spread).
+
+def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict]]:
+    """Per scenario: each pre-filled plain-SAC entry minus the empty-buffer one at the same budget and env.
+
+    The difference of the converged costs (USD) with a Welch 95% interval and p-value, an exact
+    permutation p-value, the one-sided 95% upper bound of the difference (the largest bias the seeds
+    allow; also Bonferroni-adjusted over every row of the leaderboard), the smallest difference the
+    seeds could detect (two-sided alpha 0.05, power 0.8, noncentral t at the observed spread: a
+    sensitivity figure, not a design power), and the same difference at the iteration every run of the
+    two groups reached (`at_common_iteration`: each run's last 5 evaluations up to it), which compares
+    equal training where early-stopped runs stand beside runs that hit the cap.
     """
     out: dict[str, list[dict]] = {}
-    costs = defaultdict(list)
+    groups = defaultdict(list)
     for r in records:
-        key = json.dumps(
-            [r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"]], sort_keys=True
-        )
-        costs[key].append(r["summary"]["converged"]["total_cost_usd"])
+        groups[_bias_key(r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"],
+                         r["run"]["env"])].append(r)  # fmt: skip
     for e in entries:
         if "total_cost_usd" not in e or not _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0:
             continue
         empty = [
             x for x in entries
             if "total_cost_usd" in x and _is_plain_sac(x) and x["scenario"] == e["scenario"]
-            and schedule_fraction(x["mix"]) == 0.0 and x["budget"] == e["budget"]
+            and schedule_fraction(x["mix"]) == 0.0 and x["budget"] == e["budget"] and x["env"] == e["env"]
         ]  # fmt: skip
         if not empty:
             continue
-        a = np.array(costs[json.dumps([e["method"], e["scenario"], e["params"], e["budget"]], sort_keys=True)])
-        b = np.array(
-            costs[json.dumps([empty[0]["method"], e["scenario"], empty[0]["params"], e["budget"]], sort_keys=True)]
-        )
+        if len(empty) > 1:
+            raise ValueError(
+                f"{e['scenario']}: {len(empty)} empty-buffer SAC entries ({', '.join(x['method'] for x in empty)}) "
+                f"match {e['method']} {e['mix']}: the buffer bias has no single baseline"
+            )
+        base = empty[0]
+        pre = groups[_bias_key(e["method"], e["scenario"], e["params"], e["budget"], e["env"])]
+        emp = groups[_bias_key(base["method"], e["scenario"], base["params"], e["budget"], e["env"])]
+        a = np.array([r["summary"]["converged"]["total_cost_usd"] for r in pre])
+        b = np.array([r["summary"]["converged"]["total_cost_usd"] for r in emp])
         row = {
             "prefilled": e["method"],
             "mix": e["mix"],
-            "empty": empty[0]["method"],
+            "empty": base["method"],
             "budget": e["budget"],
             "n_prefilled": len(a),
             "n_empty": len(b),
@@ -641,20 +666,97 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
             "ci95_usd": None,
             "p_value": None,
             "min_detectable_usd": None,
-            "converged": [e["converged_seeds"], empty[0]["converged_seeds"]],
+            "converged": [e["converged_seeds"], base["converged_seeds"]],
+            **_welch(a, b),
+            "permutation_p": _permutation_p(a, b),
         }
-        if len(a) >= 2 and len(b) >= 2:
-            va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-            se = float(np.sqrt(va + vb))
-            if se > 0:
-                df = (va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1))
-                half = float(stats.t.ppf(0.975, df) * se)
-                row["ci95_usd"] = [row["difference_usd"] - half, row["difference_usd"] + half]
-                row["p_value"] = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-                row["min_detectable_usd"] = float((stats.t.ppf(0.975, df) + stats.t.ppf(0.8, df)) * se)
-                row["welch_df"] = float(df)
+        common = min(r["curve"][-1]["iteration"] for r in pre + emp)
+        at = [np.array([_cost_up_to(r, common) for r in group]) for group in (pre, emp)]
+        welch_at = _welch(*at)
+        row["at_common_iteration"] = {
+            "iteration": common,
+            "difference_usd": float(at[0].mean() - at[1].mean()),
+            "ci95_usd": welch_at.get("ci95_usd"),
+            "p_value": welch_at.get("p_value"),
+        }
         out.setdefault(e["scenario"], []).append(row)
+    # One-sided upper bounds, Bonferroni over every row that has one (all scenarios and mixes).
+    rows = [r for rs in out.values() for r in rs if r.get("_se")]
+    for r in rows:
+        se, df = r.pop("_se"), r["welch_df"]
+        r["upper95_usd"] = r["difference_usd"] + float(stats.t.ppf(0.95, df) * se)
+        r["upper95_bonferroni_usd"] = r["difference_usd"] + float(stats.t.ppf(1.0 - 0.05 / len(rows), df) * se)
+        r["comparisons"] = len(rows)
+    for rs in out.values():
+        for r in rs:
+            r.pop("_se", None)
     return out
+
+
+def _bias_key(method: str, scenario: str, params: dict, budget: dict, env: dict) -> str:
+    return json.dumps([method, scenario, params, budget, env], sort_keys=True)
+
+
+def _welch(a: np.ndarray, b: np.ndarray) -> dict:
+    """Welch's interval, p-value, df and detectable difference of mean(a) - mean(b); {} below 2 each."""
+    if len(a) < 2 or len(b) < 2:
+        return {}
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = float(np.sqrt(va + vb))
+    if se == 0:
+        return {}
+    df = float((va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)))
+    d = float(a.mean() - b.mean())
+    half = float(stats.t.ppf(0.975, df) * se)
+    return {
+        "ci95_usd": [d - half, d + half],
+        "p_value": float(stats.ttest_ind(a, b, equal_var=False).pvalue),
+        "min_detectable_usd": _detectable(se, df),
+        "welch_df": df,
+        "_se": se,
+    }
+
+
+def _detectable(se: float, df: float, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The true difference (USD) a two-sided Welch test at `alpha` finds with probability `power`
+    (noncentral t with `df`, standard error `se`)."""
+    from scipy.optimize import brentq
+
+    crit = stats.t.ppf(1.0 - alpha / 2.0, df)
+
+    def shortfall(delta: float) -> float:
+        nc = delta / se  # far out in the tails scipy's noncentral t can return nan: the tail is 1 or 0 there
+        upper, lower = np.nan_to_num(stats.nct.sf(crit, df, nc), nan=1.0), np.nan_to_num(stats.nct.cdf(-crit, df, nc))
+        return float(upper + lower - power)
+
+    return float(brentq(shortfall, 0.0, (crit + stats.t.ppf(0.999, df)) * se))  # the top: power > 0.99
+
+
+def _permutation_p(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Two-sided permutation p-value of mean(a) - mean(b): every split of the pooled costs into groups of
+    the two sizes (a seeded sample of PERMUTATIONS_MAX of them when there are more)."""
+    from itertools import combinations
+    from math import comb
+
+    if len(a) < 2 or len(b) < 2:
+        return None
+    pooled = np.concatenate([a, b])
+    n, total = len(a), pooled.sum()
+    if comb(len(pooled), n) <= PERMUTATIONS_MAX:
+        picks = np.array(list(combinations(range(len(pooled)), n)))
+    else:
+        rng = np.random.default_rng(0)
+        picks = np.argsort(rng.random((PERMUTATIONS_MAX, len(pooled))), axis=1)[:, :n]
+    sums = pooled[picks].sum(axis=1)
+    diffs = np.abs(sums / n - (total - sums) / len(b))
+    return float(np.mean(diffs >= abs(a.mean() - b.mean()) - 1e-9))
+
+
+def _cost_up_to(record: dict, iteration: int) -> float:
+    """The mean cost (USD) of a run's last evaluations at or before `iteration`, as many as its converged
+    cost averages (`summary.converged.last_k`)."""
+    costs = [p["total_cost_usd"] for p in record["curve"] if p["iteration"] <= iteration]
+    return float(np.mean(costs[-record["summary"]["converged"]["last_k"] :]))
 
 
 def report(results: str | Path, out: str | Path, extra_records: list[str | Path] = ()) -> dict:
