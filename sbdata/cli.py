@@ -402,6 +402,22 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
+    """The `add_env_arguments` options of `args` as a command line, for hints that name the same building
+    (without --fidelity when `fidelity` is False: floor-search searches at zone fidelity, whatever the floor's)."""
+    import shlex
+
+    flags = ["--scenario", args.scenario]
+    for flag, value in (("--fidelity", None if args.fidelity == "zone" or not fidelity else args.fidelity),
+                        ("--physics", args.physics), ("--plan-scale", args.plan_scale), ("--weather", args.weather),
+                        ("--reset", args.reset)):  # fmt: skip
+        if value is not None:
+            flags += [flag, f"{value:g}" if isinstance(value, float) else str(value)]
+    if args.uncalibrated:
+        flags.append("--uncalibrated")
+    return shlex.join(flags)
+
+
 def env_config(args: argparse.Namespace):
     from sbdata.env import make_config
 
@@ -431,12 +447,12 @@ def floor(args: argparse.Namespace) -> int:
     print(format_floor(result))
     print()
     print(f"floor ({result['floor_row']}): ${result['floor_usd_per_day']:.2f}/day. {result['note']}.")
+    search = f"sbdata floor-search {env_flags(args, fidelity=False)}"
     if result["searched"] is None:
-        print(
-            f"no searched floor for this building and day: min-action stands in (`sbdata floor-search {args.scenario}`)"
-        )
+        print(f"no searched floor for this building and day: min-action stands in (`{search}`)")
     for row in result["beats_the_floor"]:
-        print(f"warning: {row} costs less than the floor with comfort held: the floor search missed it")
+        why = "the floor search missed it" if result["searched"] is not None else f"search the floor: `{search}`"
+        print(f"warning: {row} costs less than the floor with comfort held: {why}")
     return 0
 
 

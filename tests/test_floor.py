@@ -46,6 +46,22 @@ def test_floor_cli_json(tiny_env, capsys):
     assert result["rows"][2]["row"] == "min-action"
 
 
+def test_the_floor_search_hint_names_the_same_building_and_parses(tiny_env, capsys):
+    import shlex
+
+    from sbdata.cli import build_parser
+
+    main(["floor", "--plan-scale", "0.15", "--uncalibrated", "--fidelity", "grid"])
+    out = capsys.readouterr().out
+    hint = out.split("min-action stands in (`")[1].split("`")[0]
+    assert hint == "sbdata floor-search --scenario sb1-summer --plan-scale 0.15 --uncalibrated"  # no --fidelity
+    args = build_parser().parse_args(shlex.split(hint)[1:])  # the hint is a command the CLI accepts
+    assert (args.command, args.plan_scale, args.uncalibrated) == ("floor-search", 0.15, True)
+    # on this tiny building the schedule beats min-action; no search ran, so none "missed" it
+    assert f"warning: schedule costs less than the floor with comfort held: search the floor: `{hint}`" in out
+    assert "missed" not in out
+
+
 def test_floor_cli_unknown_scenario(tiny_env, capsys):
     with pytest.raises(SystemExit) as e:
         main(["floor", "--scenario", "sb9", "--plan-scale", "0.15", "--uncalibrated"])
