@@ -78,7 +78,10 @@ def floor_policy(config, bounds: Bounds) -> Policy:
     floors = None if config is None else load_floors(config)
     if floors is None:
         where = "no scenario given" if config is None else f"none searched for {config.resolve().name} as configured"
-        raise ValueError(f"policy 'floor' needs a searched floor ({where}): run `sbdata floor-search SCENARIO`")
+        raise ValueError(
+            f"policy 'floor' needs a searched floor ({where}): run `sbdata floor-search --scenario SCENARIO` with the "
+            "same environment options"
+        )
     if "dates" in floors:  # a day-sampling scenario: one floor per evaluation date
         from sbdata.floor_search import dated_hourly_policy
 
