@@ -124,9 +124,9 @@ def _rule(name: str, config: EnvConfig, setpoints: tuple[float, float] | None = 
             act = rule_policy(name, config, setpoints=setpoints)
         except ValueError as exc:
             raise AgentError(str(exc)) from exc
-        water, air = setpoints
+        water, air = float(setpoints[0]), float(setpoints[1])  # repr: every digit, so close pairs stay apart
         return Agent(
-            f"constant --water {water:g} --air {air:g}", "rule", f"constant-{water:g}-{air:g}", None, None, act
+            f"constant --water {water!r} --air {air!r}", "rule", f"constant-{water!r}-{air!r}", None, None, act
         )
     return Agent(spec=name, kind="rule", name=name, path=None, sha256=None, act=rule_policy(name, config))
 

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from sbdata.argtypes import HelpFormatter, non_negative_int, number, positive_int, seed
+from sbdata.argtypes import SEED_MAX, HelpFormatter, int_in, non_negative_int, number, positive_int
 from sbdata.sim.errors import SimulationError
 from sbdata.simulate import (
     POLICIES,
@@ -180,7 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--generations", type=positive_int, default=150, metavar="N", help="CMA-ES generations per step size"
     )
     fs.add_argument("--popsize", type=positive_int, metavar="N", help="CMA-ES population (default: cma's, 15)")
-    fs.add_argument("--seed", type=seed, default=1, metavar="N", help="CMA-ES seed")
+    fs.add_argument(
+        "--seed", type=int_in(1, SEED_MAX - 1), default=1, metavar="N",
+        help="CMA-ES seed of the broad run (the local run takes N + 1; cma would take 0 as 'seed from the clock')",
+    )  # fmt: skip
     fs.add_argument("--no-grid", action="store_true", help="skip the grid-fidelity confirmation")
     fs.add_argument("--out", metavar="DIR", help="where floor/ goes (default: the cache, ~/.cache/sbdata)")
     fz = commands.add_parser(
@@ -412,7 +415,7 @@ def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
                         ("--physics", args.physics), ("--plan-scale", args.plan_scale), ("--weather", args.weather),
                         ("--reset", args.reset)):  # fmt: skip
         if value is not None:
-            flags += [flag, f"{value:g}" if isinstance(value, float) else str(value)]
+            flags += [flag, repr(value) if isinstance(value, float) else str(value)]
     if args.uncalibrated:
         flags.append("--uncalibrated")
     return shlex.join(flags)

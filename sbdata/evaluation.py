@@ -75,7 +75,9 @@ def evaluate_agent(agent: Agent, config: EnvConfig, n_held_out: int = HELD_OUT, 
         evaluation_day = {**scored(mean_day_dicts(held), reference), "dates": held_dates}
     # an EnvConfig field added later is left out at its default, so evaluation ids stay what they were
     env = {k: v for k, v in asdict(config).items() if k != "scenario" and not (k in ADDED_LATER and v is None)}
-    identity = json.dumps([agent.spec, agent.sha256, scenario.name, env, n_held_out], sort_keys=True, default=str)
+    # a replay weather file by its bytes, so an edited file is another evaluation (unset: ids as they were)
+    named = env if config.weather_csv is None else {**env, "weather_csv": scenario.weather_key()}
+    identity = json.dumps([agent.spec, agent.sha256, scenario.name, named, n_held_out], sort_keys=True, default=str)
     record = {
         "kind": "evaluation",
         "run": {

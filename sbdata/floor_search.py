@@ -37,7 +37,16 @@ class SearchSettings:
     generations: int = 150
     popsize: int | None = None
     sigmas: tuple[float, ...] = (0.4, 0.1)
-    seed: int = 1
+    seed: int = 1  # the first run's; run k takes seed + k. cma takes 0 as "seed from the clock"
+
+    def __post_init__(self) -> None:
+        from sbdata.argtypes import SEED_MAX
+
+        top = SEED_MAX - len(self.sigmas) + 1
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 1 <= self.seed <= top:
+            raise ValueError(
+                f"the CMA-ES seed must be a whole number in [1, {top}] (run k takes seed + k), got {self.seed!r}"
+            )
 
 
 def hourly_policy(water_k: np.ndarray, air_k: np.ndarray, bounds: Bounds) -> Policy:

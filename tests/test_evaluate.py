@@ -135,7 +135,8 @@ def test_bad_agents_are_named_and_write_nothing(tiny_env, tmp_path, capsys, monk
 def test_a_constant_policy_takes_its_setpoints_and_each_pair_is_its_own_agent(tiny_env, tmp_path, capsys):
     warm = evaluate(capsys, "constant", tmp_path / "warm.json", "--water", "330", "--air", "295")
     cool = evaluate(capsys, "constant", tmp_path / "cool.json", "--water", "330", "--air", "287.5")
-    assert warm["policy"]["spec"] == "constant --water 330 --air 295" and warm["run"]["method"] == "constant-330-295"
+    assert warm["policy"]["spec"] == "constant --water 330.0 --air 295.0"
+    assert warm["run"]["method"] == "constant-330.0-295.0"
     assert warm["run"]["run_id"] != cool["run"]["run_id"]
     assert warm["summary"]["evaluation_day"]["total_cost_usd"] != cool["summary"]["evaluation_day"]["total_cost_usd"]
     for policy, extra, message in [

@@ -173,3 +173,15 @@ def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monke
     assert scenario_digest(config) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(evaluation_seed=1))
     assert scenario_digest(config) != digest
+
+
+def test_floor_search_seeds_that_cma_would_not_repeat_are_refused(capsys):
+    from sbdata.argtypes import SEED_MAX
+    from sbdata.floor_search import SearchSettings
+
+    for bad in (0, SEED_MAX):  # cma seeds 0 from the clock; the local run takes seed + 1
+        with pytest.raises(ValueError, match=r"CMA-ES seed must be a whole number in \[1, 4294967294\]"):
+            SearchSettings(seed=bad)
+        with pytest.raises(SystemExit):
+            main(["floor-search", "--seed", str(bad)])
+        assert "argument --seed" in capsys.readouterr().err

@@ -185,6 +185,26 @@ def test_the_committed_leaderboards_validate():
         jsonschema.validate(json.loads(path.read_text()), schema)
 
 
+def test_the_committed_leaderboards_are_what_their_records_give_today():
+    """Each published leaderboard's entries, gap rows and buffer-bias rows are what the report computes from
+    its committed records now (a reporting fix republishes them); the bias rows compare with the empty buffer."""
+    from sbdata.study.report import buffer_bias, gap_decomposition, load_records, merge
+
+    boards = sorted(p.parent for p in EVAL.glob("*/leaderboard.json") if (p.parent / "records").is_dir())
+    assert len(boards) >= 3
+    for folder in boards:
+        board = json.loads((folder / "leaderboard.json").read_text())
+        records, _ = load_records(folder)
+        entries = merge(records)
+        assert len(entries) == len(board["entries"]), folder.name
+        bias = buffer_bias(entries, records)
+        assert json.loads(json.dumps(bias)) == board["buffer_bias"], folder.name
+        assert json.loads(json.dumps(gap_decomposition(entries))) == board["gap_decomposition"], folder.name
+        empties = {(e["scenario"], e["method"], json.dumps(e["budget"])) for e in entries if e.get("mix") == "empty"}
+        for scenario, rows in bias.items():
+            assert all((scenario, r["empty"], json.dumps(r["budget"])) in empties for r in rows), folder.name
+
+
 def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     spec = write(tmp_path, TINY_SPEC)
     out = tmp_path / "results"
@@ -410,3 +430,13 @@ def test_buffer_bias_bounds_permutation_p_and_equal_training():
     twin = [_record("sac-empty-twin", "empty", s, c) for s, c in enumerate(empty)]
     with pytest.raises(ValueError, match="2 empty-buffer SAC entries .* no single baseline"):
         buffer_bias(merge(records + twin), records + twin)
+
+
+def test_a_sampled_permutation_p_is_never_zero_and_is_seeded():
+    import numpy as np
+
+    from sbdata.study.report import PERMUTATIONS_MAX, _permutation_p
+
+    a, b = np.arange(11.0) + 100.0, np.arange(11.0)  # C(22, 11) = 705,432 splits: sampled
+    p = _permutation_p(a, b)
+    assert p == pytest.approx(1.0 / (PERMUTATIONS_MAX + 1)) and p == _permutation_p(a, b)

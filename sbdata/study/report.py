@@ -159,7 +159,9 @@ def merge(records: list[dict]) -> list[dict]:
     for r in records:
         run = r["run"]
         identity = run["run_id"] if r.get("kind") == "evaluation" else [run["method"], run["algorithm"], run["params"]]
-        key = json.dumps([r.get("kind", "study"), identity, run["scenario"], run["env"]], sort_keys=True)
+        # the environment digest too: records of one method on another reward or zone network are not pooled
+        key = json.dumps([r.get("kind", "study"), identity, run["scenario"], run["env"], r.get("environment")],
+                         sort_keys=True)  # fmt: skip
         groups[key].append(r)
     entries, baselines = [], {}
     for rs in groups.values():
@@ -173,6 +175,7 @@ def merge(records: list[dict]) -> list[dict]:
             "algorithm": run["algorithm"],
             "params": run["params"],
             "env": run["env"],
+            "environment": rs[0].get("environment"),
             "mix": run["params"].get("buffer", run["params"].get("dataset")),
             "effective_gamma": rs[0].get("effective_gamma"),
             "seeds": sorted(r["run"]["seed"] for r in rs),
@@ -289,10 +292,10 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, l
     for scenario, rows in (bias or {}).items():
         lines += [
             "",
-            f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI and p; exact "
-            "permutation p; one-sided 95% upper bound, plain and Bonferroni-adjusted over the m comparisons of this "
-            "leaderboard; the smallest difference the seeds could detect at 80% power, at their observed spread; "
-            "the difference at the iteration every run of both groups reached):",
+            f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI and p; "
+            "permutation p, exact up to 200,000 splits; one-sided 95% upper bound, plain and Bonferroni-adjusted "
+            "over the m comparisons of this leaderboard; the smallest difference the seeds could detect at 80% "
+            "power, at their observed spread; the difference at the iteration every run of both groups reached):",
             "",
             "| pre-filled | budget | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
             "permutation p | upper 95% $ (Bonferroni, m) | detectable $ | at iteration: difference $ [95% CI] |",
@@ -352,7 +355,7 @@ def gap_decomposition(entries: list[dict]) -> dict[str, list[dict]]:
         plain = [e for e in entries if e["scenario"] == scenario and "total_cost_usd" in e and _is_plain_sac(e)]
         for iterations in sorted({e["budget"]["iterations"] for e in plain}, reverse=True):
             at = [e for e in plain if e["budget"]["iterations"] == iterations]
-            empty = [e for e in at if schedule_fraction(e["mix"]) == 0.0]
+            empty = [e for e in at if e["mix"] == "empty"]
             filled = sorted(
                 (e for e in at if schedule_fraction(e["mix"]) == 1.0), key=lambda e: e["mix"] != "schedule:1440"
             )
@@ -633,14 +636,15 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
     groups = defaultdict(list)
     for r in records:
         groups[_bias_key(r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"],
-                         r["run"]["env"])].append(r)  # fmt: skip
+                         r["run"]["env"], r.get("environment"))].append(r)  # fmt: skip
     for e in entries:
         if "total_cost_usd" not in e or not _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0:
             continue
         empty = [
             x for x in entries
             if "total_cost_usd" in x and _is_plain_sac(x) and x["scenario"] == e["scenario"]
-            and schedule_fraction(x["mix"]) == 0.0 and x["budget"] == e["budget"] and x["env"] == e["env"]
+            and x["mix"] == "empty" and x["budget"] == e["budget"] and x["env"] == e["env"]
+            and x.get("environment") == e.get("environment")
         ]  # fmt: skip
         if not empty:
             continue
@@ -650,8 +654,10 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
                 f"match {e['method']} {e['mix']}: the buffer bias has no single baseline"
             )
         base = empty[0]
-        pre = groups[_bias_key(e["method"], e["scenario"], e["params"], e["budget"], e["env"])]
-        emp = groups[_bias_key(base["method"], e["scenario"], base["params"], e["budget"], e["env"])]
+        pre = groups[_bias_key(e["method"], e["scenario"], e["params"], e["budget"], e["env"], e.get("environment"))]
+        emp = groups[
+            _bias_key(base["method"], e["scenario"], base["params"], e["budget"], e["env"], e.get("environment"))
+        ]
         a = np.array([r["summary"]["converged"]["total_cost_usd"] for r in pre])
         b = np.array([r["summary"]["converged"]["total_cost_usd"] for r in emp])
         row = {
@@ -680,21 +686,20 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
             "p_value": welch_at.get("p_value"),
         }
         out.setdefault(e["scenario"], []).append(row)
-    # One-sided upper bounds, Bonferroni over every row that has one (all scenarios and mixes).
-    rows = [r for rs in out.values() for r in rs if r.get("_se")]
+    # One-sided upper bounds, Bonferroni over every row of the table (all scenarios and mixes).
+    rows = [r for rs in out.values() for r in rs]
     for r in rows:
-        se, df = r.pop("_se"), r["welch_df"]
-        r["upper95_usd"] = r["difference_usd"] + float(stats.t.ppf(0.95, df) * se)
-        r["upper95_bonferroni_usd"] = r["difference_usd"] + float(stats.t.ppf(1.0 - 0.05 / len(rows), df) * se)
-        r["comparisons"] = len(rows)
-    for rs in out.values():
-        for r in rs:
-            r.pop("_se", None)
+        se = r.pop("_se", None)
+        if se is not None:
+            df = r["welch_df"]
+            r["upper95_usd"] = r["difference_usd"] + float(stats.t.ppf(0.95, df) * se)
+            r["upper95_bonferroni_usd"] = r["difference_usd"] + float(stats.t.ppf(1.0 - 0.05 / len(rows), df) * se)
+            r["comparisons"] = len(rows)
     return out
 
 
-def _bias_key(method: str, scenario: str, params: dict, budget: dict, env: dict) -> str:
-    return json.dumps([method, scenario, params, budget, env], sort_keys=True)
+def _bias_key(method: str, scenario: str, params: dict, budget: dict, env: dict, environment: str | None) -> str:
+    return json.dumps([method, scenario, params, budget, env, environment], sort_keys=True)
 
 
 def _welch(a: np.ndarray, b: np.ndarray) -> dict:
@@ -733,8 +738,9 @@ def _detectable(se: float, df: float, alpha: float = 0.05, power: float = 0.8) -
 
 
 def _permutation_p(a: np.ndarray, b: np.ndarray) -> float | None:
-    """Two-sided permutation p-value of mean(a) - mean(b): every split of the pooled costs into groups of
-    the two sizes (a seeded sample of PERMUTATIONS_MAX of them when there are more)."""
+    """Two-sided permutation p-value of mean(a) - mean(b): exact over every split of the pooled costs into
+    groups of the two sizes, or, when there are more than PERMUTATIONS_MAX splits (about 21 runs or more),
+    (hits + 1) / (N + 1) over a seeded sample of N of them."""
     from itertools import combinations
     from math import comb
 
@@ -742,14 +748,16 @@ def _permutation_p(a: np.ndarray, b: np.ndarray) -> float | None:
         return None
     pooled = np.concatenate([a, b])
     n, total = len(a), pooled.sum()
-    if comb(len(pooled), n) <= PERMUTATIONS_MAX:
+    exact = comb(len(pooled), n) <= PERMUTATIONS_MAX
+    if exact:
         picks = np.array(list(combinations(range(len(pooled)), n)))
     else:
         rng = np.random.default_rng(0)
         picks = np.argsort(rng.random((PERMUTATIONS_MAX, len(pooled))), axis=1)[:, :n]
     sums = pooled[picks].sum(axis=1)
     diffs = np.abs(sums / n - (total - sums) / len(b))
-    return float(np.mean(diffs >= abs(a.mean() - b.mean()) - 1e-9))
+    hits = int(np.sum(diffs >= abs(a.mean() - b.mean()) - 1e-9))
+    return hits / len(picks) if exact else (hits + 1) / (len(picks) + 1)
 
 
 def _cost_up_to(record: dict, iteration: int) -> float:
