@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Copy a running study's finished records into a tracked folder and commit them, every few minutes, so
 # that no finished run is lost if work stops, with the runs' training times beside it (train_times.csv,
-# from bench/train_times.py). Commits only those (git commit --only); needs the project's python.
+# from bench/train_times.py) and, for a published study (study.json beside the records), its leaderboard
+# and figures reported again from them. Commits only those (git commit --only); needs the project's python.
 #
 #     bench/commit_records.sh RESULTS_DIR TRACKED_DIR [INTERVAL_S]
 #     bench/commit_records.sh /work/study/runs/study-converged eval/converged/records 600
@@ -24,8 +25,14 @@ while true; do
         # each finished run's training time, summed over every process it ran in (bench/train_times.py)
         times="$(dirname "$tracked")/train_times.csv"
         python bench/train_times.py "$results" "$times" || times=$tracked
+        # a published study (study.json beside the records): its leaderboard and figures follow its records
+        study=$(dirname "$tracked")
+        board=()
+        if [ -f "$study/study.json" ] && python -m sbdata.cli study report "$study" --out "$study" > /dev/null; then
+            board=("$study/leaderboard.json" "$study/leaderboard.md" "$study/figures")
+        fi
         for attempt in 1 2 3 4 5; do
-            git add -- "$tracked" "$times" && git commit -q -m "$(basename "$(dirname "$tracked")"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)" --only -- "$tracked" "$times" && break
+            git add -- "$tracked" "$times" "${board[@]}" && git commit -q -m "$(basename "$study"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)${board:+, leaderboard and figures}" --only -- "$tracked" "$times" "${board[@]}" && break
             sleep 5
         done
     fi
