@@ -26,7 +26,7 @@ class PolicyError(ValueError):
 
 
 def policy_dir() -> Path:
-    """Where policy artefacts live: $SBDATA_POLICIES, else the repository's `policies/`."""
+    """Where policy artefacts live: $SBDATA_POLICIES, else the shipped `policies/` (`sbdata.shipped`)."""
     return Path(os.environ.get("SBDATA_POLICIES", POLICY_DIR))
 
 

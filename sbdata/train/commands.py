@@ -78,7 +78,10 @@ def add_parser(commands) -> None:
             p.add_argument("--updates-per-iteration", type=positive_int, default=200)
             p.add_argument("--checkpoint-every", type=positive_int, default=10)
             p.add_argument(
-                "--publish", metavar="NAME", help="copy the final policy to policies/NAME with a policy card"
+                "--publish",
+                metavar="NAME",
+                help="copy the final policy with a policy card to NAME in the policy folder ($SBDATA_POLICIES, "
+                "else the repository's policies/, or the installed package's copy of it in a wheel install)",
             )
         else:
             p.add_argument("--dataset", default="schedule:0.5,random:0.5", help="dataset mix by fractions or counts")
