@@ -149,6 +149,9 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
     except KeyboardInterrupt:
         raise SystemExit(130) from None
     finally:
+        # The run is over: a stop from here on lets the process finish exiting. Raising SystemExit inside its
+        # exit finalizers (torch's, at shutdown) printed "Exception ignored ... Traceback" on a Ctrl-C.
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         conn.close()
 
 
