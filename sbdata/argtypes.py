@@ -32,6 +32,13 @@ def int_in(minimum: int, maximum: int | None = None):
     return parse
 
 
+def is_whole(value, minimum: int, maximum: int | None = None) -> bool:
+    """Whether `value` is an int (not a bool) in [minimum, maximum]: the configs' check of what `int_in` parses."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        return False
+    return minimum <= value and (maximum is None or value <= maximum)
+
+
 positive_int = int_in(1)
 non_negative_int = int_in(0)
 seed = int_in(0, SEED_MAX)

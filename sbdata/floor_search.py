@@ -19,6 +19,7 @@ from dataclasses import MISSING, asdict, dataclass, fields
 import numpy as np
 from tqdm import tqdm
 
+from sbdata.argtypes import SEED_MAX, is_whole
 from sbdata.env import EnvConfig
 from sbdata.evaluate import DayTotals, run_episodes
 from sbdata.policies import Bounds, Policy
@@ -40,10 +41,8 @@ class SearchSettings:
     seed: int = 1  # the first run's; run k takes seed + k. cma takes 0 as "seed from the clock"
 
     def __post_init__(self) -> None:
-        from sbdata.argtypes import SEED_MAX
-
         top = SEED_MAX - len(self.sigmas) + 1
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 1 <= self.seed <= top:
+        if not is_whole(self.seed, 1, top):
             raise ValueError(
                 f"the CMA-ES seed must be a whole number in [1, {top}] (run k takes seed + k), got {self.seed!r}"
             )

@@ -633,6 +633,7 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
     equal training where early-stopped runs stand beside runs that hit the cap.
     """
     out: dict[str, list[dict]] = {}
+    errors: list[tuple[dict, float | None]] = []  # each row and its Welch standard error (USD), for the bounds
     groups = defaultdict(list)
     for r in records:
         groups[_bias_key(r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"],
@@ -673,12 +674,12 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
             "p_value": None,
             "min_detectable_usd": None,
             "converged": [e["converged_seeds"], base["converged_seeds"]],
-            **_welch(a, b),
-            "permutation_p": _permutation_p(a, b),
         }
+        welch, se = _welch(a, b)
+        row.update(welch, permutation_p=_permutation_p(a, b))
         common = min(r["curve"][-1]["iteration"] for r in pre + emp)
         at = [np.array([_cost_up_to(r, common) for r in group]) for group in (pre, emp)]
-        welch_at = _welch(*at)
+        welch_at, _ = _welch(*at)
         row["at_common_iteration"] = {
             "iteration": common,
             "difference_usd": float(at[0].mean() - at[1].mean()),
@@ -686,15 +687,14 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
             "p_value": welch_at.get("p_value"),
         }
         out.setdefault(e["scenario"], []).append(row)
+        errors.append((row, se))
     # One-sided upper bounds, Bonferroni over every row of the table (all scenarios and mixes).
-    rows = [r for rs in out.values() for r in rs]
-    for r in rows:
-        se = r.pop("_se", None)
+    for r, se in errors:
         if se is not None:
             df = r["welch_df"]
             r["upper95_usd"] = r["difference_usd"] + float(stats.t.ppf(0.95, df) * se)
-            r["upper95_bonferroni_usd"] = r["difference_usd"] + float(stats.t.ppf(1.0 - 0.05 / len(rows), df) * se)
-            r["comparisons"] = len(rows)
+            r["upper95_bonferroni_usd"] = r["difference_usd"] + float(stats.t.ppf(1.0 - 0.05 / len(errors), df) * se)
+            r["comparisons"] = len(errors)
     return out
 
 
@@ -702,14 +702,15 @@ def _bias_key(method: str, scenario: str, params: dict, budget: dict, env: dict,
     return json.dumps([method, scenario, params, budget, env, environment], sort_keys=True)
 
 
-def _welch(a: np.ndarray, b: np.ndarray) -> dict:
-    """Welch's interval, p-value, df and detectable difference of mean(a) - mean(b); {} below 2 each."""
+def _welch(a: np.ndarray, b: np.ndarray) -> tuple[dict, float | None]:
+    """Welch's interval, p-value, df and detectable difference of mean(a) - mean(b), and the standard error
+    (USD); ({}, None) below 2 runs each or with no spread."""
     if len(a) < 2 or len(b) < 2:
-        return {}
+        return {}, None
     va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     se = float(np.sqrt(va + vb))
     if se == 0:
-        return {}
+        return {}, None
     df = float((va + vb) ** 2 / (va**2 / (len(a) - 1) + vb**2 / (len(b) - 1)))
     d = float(a.mean() - b.mean())
     half = float(stats.t.ppf(0.975, df) * se)
@@ -718,8 +719,7 @@ def _welch(a: np.ndarray, b: np.ndarray) -> dict:
         "p_value": float(stats.ttest_ind(a, b, equal_var=False).pvalue),
         "min_detectable_usd": _detectable(se, df),
         "welch_df": df,
-        "_se": se,
-    }
+    }, se
 
 
 def _detectable(se: float, df: float, alpha: float = 0.05, power: float = 0.8) -> float:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from sbdata import references
-from sbdata.argtypes import SEED_MAX
+from sbdata.argtypes import SEED_MAX, is_whole
 from sbdata.env import ENV_DISCOUNT, EnvConfig, make_config
 from sbdata.evaluate import run_episodes
 from sbdata.jsonfiles import read_json, read_jsonl, write_json, write_text_atomic
@@ -33,9 +33,9 @@ def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
         raise TrainingError(f"env must be a table of environment keywords, got {cfg.env!r}")
     for name in whole_numbers:
         v = getattr(cfg, name)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        if not is_whole(v, 1):
             raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
-    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or not 0 <= cfg.seed <= SEED_MAX:
+    if not is_whole(cfg.seed, 0, SEED_MAX):
         raise TrainingError(f"seed must be a whole number in [0, 2**32 - 1], got {cfg.seed!r}")
 
 
