@@ -1,0 +1,100 @@
+"""eval/REPORT.md's tables of the converged study say what its committed leaderboard says, to the printed
+digit, so that a record landing and a report not rewritten (or a number typed by hand) fails here."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from sbdata.study.spec import read_spec
+
+EVAL = Path(__file__).resolve().parents[1] / "eval"
+STUDY = EVAL / "converged"
+BASELINES = {"floor (searched)": "floor (floor)", "schedule": "schedule", "random": "random"}
+
+
+def signed(x: float, digits: int) -> str:
+    """The report's signed number: '+1.36', '−1.34' (a minus sign, not a hyphen)."""
+    text = f"{x:+.{digits}f}"
+    return text.replace("-", "\N{MINUS SIGN}")
+
+
+def table(text: str, heading: str) -> list[list[str]]:
+    """The rows (cells stripped) of the first table under `heading`, without its header and rule."""
+    start = text.index(f"\n{heading}\n")
+    rows = []
+    for line in text[start:].splitlines()[2:]:
+        if line.startswith("#"):
+            break
+        if line.startswith("|"):
+            rows.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+        elif rows:
+            break
+    return rows[2:]
+
+
+@pytest.fixture(scope="module")
+def report() -> str:
+    return (EVAL / "REPORT.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def board() -> dict:
+    return json.loads((STUDY / "leaderboard.json").read_text())
+
+
+def test_the_report_counts_the_committed_records(report):
+    records = len(list((STUDY / "records").glob("*.json")))
+    runs = len(read_spec(EVAL / "converged.toml").runs())
+    interim = re.search(r"## The converged buffer-mix study \(interim: (\d+) of (\d+) runs\)", report)
+    if interim:
+        assert (int(interim[1]), int(interim[2])) == (records, runs)
+    else:
+        assert records == runs, "the report calls the study finished, but records are missing"
+
+
+def test_the_reports_results_table_is_the_leaderboards(report, board):
+    rows = table(report, "### Where it stands")
+    entries = {(e["scenario"], e["method"], e.get("mix", "")): e for e in board["entries"]}
+    floors = {e["scenario"]: e["deterministic_cost_usd"] for e in board["entries"] if e["method"] == "floor (floor)"}
+    seen = set()
+    for scenario, method, mix, seeds, converged, cost, gap, score in rows:
+        where = f"REPORT.md, {scenario} {method} {mix}"
+        if method in BASELINES:
+            value = entries[(scenario, BASELINES[method], "")]["deterministic_cost_usd"]
+            assert cost == f"{value:.2f}", where
+            if method != "floor (searched)":
+                assert gap == f"{signed(100 * (value - floors[scenario]) / floors[scenario], 1)}%", where
+            seen.add((scenario, BASELINES[method], ""))
+            continue
+        e = entries[(scenario, method, mix)]
+        total = e["total_cost_usd"]
+        assert seeds == str(len(e["seeds"])), where
+        assert converged == f"{e['converged_seeds']}/{len(e['seeds'])}", where
+        assert cost == f"{total['mean']:.2f} ± {total['ci95']:.2f}", where
+        assert gap == f"{signed(e['gap_to_floor_pct']['mean'], 1)}%", where
+        assert score == f"{e['normalised_score']['mean']:.0f}", where
+        seen.add((scenario, method, mix))
+    assert seen == set(entries), f"entries the report leaves out: {sorted(set(entries) - seen)}"
+
+
+def test_the_reports_bias_table_is_the_leaderboards(report, board):
+    rows = table(report, "### Pre-filled minus empty")
+    bias = {(scenario, r["mix"]): r for scenario, group in board["buffer_bias"].items() for r in group}
+    assert len(rows) == len(bias)
+    for scenario, mix, seeds, converged, diff, ci, p, perm, upper, detectable, common in rows:
+        r = bias[(scenario, mix)]
+        where = f"REPORT.md, bias {scenario} {mix}"
+        assert seeds == f"{r['n_prefilled']} / {r['n_empty']}", where
+        assert converged == f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}", where
+        assert diff == signed(r["difference_usd"], 2), where
+        assert ci == f"[{signed(r['ci95_usd'][0], 2)}, {signed(r['ci95_usd'][1], 2)}]", where
+        assert (p, perm) == (f"{r['p_value']:.2f}", f"{r['permutation_p']:.2f}"), where
+        assert upper == f"{signed(r['upper95_usd'], 2)} / {signed(r['upper95_bonferroni_usd'], 2)}", where
+        assert detectable == f"{r['min_detectable_usd']:.2f}", where
+        at = r["at_common_iteration"]
+        lo, hi = (signed(x, 2) for x in at["ci95_usd"])
+        assert common == f"{at['iteration']}: {signed(at['difference_usd'], 2)} [{lo}, {hi}]", where
