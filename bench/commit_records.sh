@@ -2,14 +2,17 @@
 # Copy a running study's finished records into a tracked folder and commit them, every few minutes, so
 # that no finished run is lost if work stops, with the runs' training times beside it (train_times.csv,
 # from bench/train_times.py) and, for a published study (study.json beside the records), its leaderboard
-# and figures reported again from them. Commits only those (git commit --only); needs the project's python.
+# and figures reported again from them, and, given a REPORT, that report's study tables rewritten from the
+# leaderboard (bench/report_tables.py, with the spec eval/<study>.toml). Commits only those (git commit
+# --only); needs the project's python.
 #
-#     bench/commit_records.sh RESULTS_DIR TRACKED_DIR [INTERVAL_S]
-#     bench/commit_records.sh /work/study/runs/study-converged eval/converged/records 600
+#     bench/commit_records.sh RESULTS_DIR TRACKED_DIR [INTERVAL_S] [REPORT]
+#     bench/commit_records.sh /work/study/runs/study-converged eval/converged/records 600 eval/REPORT.md
 set -uo pipefail
 results=$1
 tracked=$2
 interval=${3:-600}
+report=${4:-}
 cd "$(dirname "$0")/.."
 mkdir -p "$tracked"
 while true; do
@@ -30,6 +33,9 @@ while true; do
         board=()
         if [ -f "$study/study.json" ] && python -m sbdata.cli study report "$study" --out "$study" > /dev/null; then
             board=("$study/leaderboard.json" "$study/leaderboard.md" "$study/figures")
+            if [ -n "$report" ] && python bench/report_tables.py "$study" "$study.toml" "$report" > /dev/null; then
+                board+=("$report")
+            fi
         fi
         for attempt in 1 2 3 4 5; do
             git add -- "$tracked" "$times" "${board[@]}" && git commit -q -m "$(basename "$study"): $new new or updated run record(s) ($(ls "$tracked" | wc -l) in all)${board:+, leaderboard and figures}" --only -- "$tracked" "$times" "${board[@]}" && break
