@@ -186,9 +186,9 @@ def test_the_committed_leaderboards_validate():
 
 
 def test_the_committed_leaderboards_are_what_their_records_give_today():
-    """Each published leaderboard's entries, gap rows and buffer-bias rows are what the report computes from
+    """Each published leaderboard's entries, gap rows, buffer-bias and ablation rows are what the report computes from
     its committed records now (a reporting fix republishes them); the bias rows compare with the empty buffer."""
-    from sbdata.study.report import buffer_bias, gap_decomposition, load_records, merge
+    from sbdata.study.report import ablation_bias, buffer_bias, gap_decomposition, load_records, merge
 
     boards = sorted(p.parent for p in EVAL.glob("*/leaderboard.json") if (p.parent / "records").is_dir())
     assert len(boards) >= 3
@@ -200,6 +200,7 @@ def test_the_committed_leaderboards_are_what_their_records_give_today():
         bias = buffer_bias(entries, records)
         assert json.loads(json.dumps(bias)) == board["buffer_bias"], folder.name
         assert json.loads(json.dumps(gap_decomposition(entries))) == board["gap_decomposition"], folder.name
+        assert json.loads(json.dumps(ablation_bias(entries, records))) == board["ablation_bias"], folder.name
         empties = {(e["scenario"], e["method"], json.dumps(e["budget"])) for e in entries if e.get("mix") == "empty"}
         for scenario, rows in bias.items():
             assert all((scenario, r["empty"], json.dumps(r["budget"])) in empties for r in rows), folder.name
@@ -327,7 +328,7 @@ def test_ray_backend(tiny_datasets, tmp_path):
     assert result["done"] == 3 and not result["failed"]
 
 
-def _record(method: str, mix: str, seed: int, cost: float, converged: bool = True) -> dict:
+def _record(method: str, mix: str, seed: int, cost: float, converged: bool = True, **params) -> dict:
     day = {
         "total_cost_usd": cost,
         "electricity_cost_usd": cost - 1.0,
@@ -345,7 +346,7 @@ def _record(method: str, mix: str, seed: int, cost: float, converged: bool = Tru
             "algorithm": "sac",
             "scenario": "sb1-winter",
             "seed": seed,
-            "params": {"buffer": mix},
+            "params": {"buffer": mix, **params},
             "env": {},
             "budget": {"iterations": 600},
         },
@@ -430,6 +431,33 @@ def test_buffer_bias_bounds_permutation_p_and_equal_training():
     twin = [_record("sac-empty-twin", "empty", s, c) for s, c in enumerate(empty)]
     with pytest.raises(ValueError, match="2 empty-buffer SAC entries .* no single baseline"):
         buffer_bias(merge(records + twin), records + twin)
+
+
+def test_ablations_are_compared_with_their_own_empty_buffer_and_leave_the_buffer_bias_alone():
+    """A fixed-temperature buffer against the fixed-temperature empty one, kept demonstrations against plain
+    SAC's empty buffer (an empty buffer keeps nothing); neither changes the buffer-bias rows or their m."""
+    import numpy as np
+
+    from sbdata.study.report import ablation_bias, buffer_bias, markdown, merge
+
+    empty, filled = [105.0, 106.0, 104.5], [107.0, 108.0, 107.5]
+    fixed_empty, fixed_filled, kept = [101.0, 102.0, 101.5], [111.0, 112.0, 110.0], [115.0, 116.0, 114.0]
+    plain = [_record("sac", "empty", s, c) for s, c in enumerate(empty)]
+    plain += [_record("sac-1440", "schedule:1440", s, c) for s, c in enumerate(filled)]
+    records = plain + [_record("fixed", "empty", s, c, fixed_temperature=0.05) for s, c in enumerate(fixed_empty)]
+    records += [_record("fixed", "schedule:14400", s, c, fixed_temperature=0.05) for s, c in enumerate(fixed_filled)]
+    records += [_record("kept", "schedule:1440", s, c, keep_demonstrations=True) for s, c in enumerate(kept)]
+    records += [_record("kept-random", "random:1440", s, 120.0 + s, keep_demonstrations=True) for s in range(3)]
+    entries = merge(records)
+    assert buffer_bias(entries, records) == buffer_bias(merge(plain), plain)
+    rows = {r["prefilled"]: r for r in ablation_bias(entries, records)["sb1-winter"]}
+    assert set(rows) == {"fixed", "kept"}  # a random buffer is no demonstration
+    assert rows["fixed"]["empty"] == "fixed" and rows["kept"]["empty"] == "sac"
+    assert rows["fixed"]["difference_usd"] == pytest.approx(np.mean(fixed_filled) - np.mean(fixed_empty))
+    assert rows["kept"]["difference_usd"] == pytest.approx(np.mean(kept) - np.mean(empty))
+    assert all(r["comparisons"] == 2 and r["ci95_usd"][0] > 0 for r in rows.values())
+    text = markdown(entries, {}, buffer_bias(entries, records), ablation_bias(entries, records))
+    assert "Ablations, sb1-winter" in text and "| kept schedule:1440 | sac | 600 it | 3 / 3 |" in text
 
 
 def test_a_sampled_permutation_p_is_never_zero_and_is_seeded():

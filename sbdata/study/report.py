@@ -241,7 +241,12 @@ def _cell(interval: dict | None, fmt: str) -> str:
     return "" if interval is None else fmt.format(interval["mean"])
 
 
-def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, list[dict]] | None = None) -> str:
+def markdown(
+    entries: list[dict],
+    gaps: dict[str, list[dict]],
+    bias: dict[str, list[dict]] | None = None,
+    ablations: dict[str, list[dict]] | None = None,
+) -> str:
     lines = [
         "| scenario | measured on | method | mix | budget | γ_eff | seeds | converged | cost $ (mean ± 95% CI) "
         "| held-out $ | training days $ | electricity $ | gas $ | CO2 kg | comfort % | gap to floor | score |",
@@ -290,38 +295,55 @@ def markdown(entries: list[dict], gaps: dict[str, list[dict]], bias: dict[str, l
             cost = f"{row['cost_usd']:+.2f}" if row.get("difference") else f"{row['cost_usd']:.2f}"
             lines.append(f"| {row['component']} | {cost} | {share} |")
     for scenario, rows in (bias or {}).items():
-        lines += [
-            "",
+        lines += _bias_table(
+            rows,
             f"Buffer bias, {scenario}: pre-filled minus empty-buffer SAC (converged cost; Welch 95% CI and p; "
             "permutation p, exact up to 200,000 splits; one-sided 95% upper bound, plain and Bonferroni-adjusted "
             "over the m comparisons of this leaderboard; the smallest difference the seeds could detect at 80% "
             "power, at their observed spread; the difference at the iteration every run of both groups reached):",
-            "",
-            "| pre-filled | budget | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
-            "permutation p | upper 95% $ (Bonferroni, m) | detectable $ | at iteration: difference $ [95% CI] |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in rows:
-            ci = "" if r["ci95_usd"] is None else f"[{r['ci95_usd'][0]:+.2f}, {r['ci95_usd'][1]:+.2f}]"
-            p = "" if r["p_value"] is None else f"{r['p_value']:.3f}"
-            perm = "" if r.get("permutation_p") is None else f"{r['permutation_p']:.3f}"
-            upper = (
-                f"{r['upper95_usd']:+.2f} ({r['upper95_bonferroni_usd']:+.2f}, {r['comparisons']})"
-                if "upper95_usd" in r
-                else ""
-            )
-            mde = "" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"
-            conv = f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}"
-            at = r.get("at_common_iteration")
-            at_text = ""
-            if at is not None:
-                at_ci = "" if at["ci95_usd"] is None else f" [{at['ci95_usd'][0]:+.2f}, {at['ci95_usd'][1]:+.2f}]"
-                at_text = f"{at['iteration']}: {at['difference_usd']:+.2f}{at_ci}"
-            lines.append(
-                f"| {r['mix']} | {r['budget']['iterations']} it | {r['n_prefilled']} / {r['n_empty']} | {conv} | "
-                f"{r['difference_usd']:+.2f} | {ci} | {p} | {perm} | {upper} | {mde} | {at_text} |"
-            )
+        )
+    for scenario, rows in (ablations or {}).items():
+        lines += _bias_table(
+            rows,
+            f"Ablations, {scenario}: each pre-filled ablation minus its empty-buffer baseline (the same settings "
+            "with an empty buffer; for kept demonstrations, plain SAC's), with the statistics of the buffer-bias "
+            "table, Bonferroni-adjusted over the m ablation rows:",
+        )
     return "\n".join(lines)
+
+
+def _bias_table(rows: list[dict], title: str) -> list[str]:
+    """Markdown lines of buffer-bias rows (`buffer_bias`, `ablation_bias`) under `title`."""
+    lines = [
+        "",
+        title,
+        "",
+        "| pre-filled | empty | budget | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
+        "permutation p | upper 95% $ (Bonferroni, m) | detectable $ | at iteration: difference $ [95% CI] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ci = "" if r["ci95_usd"] is None else f"[{r['ci95_usd'][0]:+.2f}, {r['ci95_usd'][1]:+.2f}]"
+        p = "" if r["p_value"] is None else f"{r['p_value']:.3f}"
+        perm = "" if r.get("permutation_p") is None else f"{r['permutation_p']:.3f}"
+        upper = (
+            f"{r['upper95_usd']:+.2f} ({r['upper95_bonferroni_usd']:+.2f}, {r['comparisons']})"
+            if "upper95_usd" in r
+            else ""
+        )
+        mde = "" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"
+        conv = f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}"
+        at = r.get("at_common_iteration")
+        at_text = ""
+        if at is not None:
+            at_ci = "" if at["ci95_usd"] is None else f" [{at['ci95_usd'][0]:+.2f}, {at['ci95_usd'][1]:+.2f}]"
+            at_text = f"{at['iteration']}: {at['difference_usd']:+.2f}{at_ci}"
+        lines.append(
+            f"| {r['prefilled']} {r['mix']} | {r['empty']} | {r['budget']['iterations']} it | "
+            f"{r['n_prefilled']} / {r['n_empty']} | {conv} | {r['difference_usd']:+.2f} | {ci} | {p} | {perm} | "
+            f"{upper} | {mde} | {at_text} |"
+        )
+    return lines
 
 
 def budget_label(entry: dict) -> str:
@@ -632,12 +654,7 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
     two groups reached (`at_common_iteration`: each run's last 5 evaluations up to it), which compares
     equal training where early-stopped runs stand beside runs that hit the cap.
     """
-    out: dict[str, list[dict]] = {}
-    errors: list[tuple[dict, float | None]] = []  # each row and its Welch standard error (USD), for the bounds
-    groups = defaultdict(list)
-    for r in records:
-        groups[_bias_key(r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"],
-                         r["run"]["env"], r.get("environment"))].append(r)  # fmt: skip
+    pairs = []
     for e in entries:
         if "total_cost_usd" not in e or not _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0:
             continue
@@ -654,7 +671,54 @@ def buffer_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict
                 f"{e['scenario']}: {len(empty)} empty-buffer SAC entries ({', '.join(x['method'] for x in empty)}) "
                 f"match {e['method']} {e['mix']}: the buffer bias has no single baseline"
             )
-        base = empty[0]
+        pairs.append((e, empty[0]))
+    return _bias_rows(pairs, records)
+
+
+def ablation_bias(entries: list[dict], records: list[dict]) -> dict[str, list[dict]]:
+    """Per scenario: each pre-filled SAC entry with an ablation axis (a fixed temperature, kept
+    demonstrations) minus its own empty-buffer baseline, the entry with the same settings and budget but
+    an empty buffer and no `keep_demonstrations` (an empty buffer has nothing to keep: for kept
+    demonstrations that is plain SAC's empty buffer). The statistics of `buffer_bias`, with the Bonferroni
+    adjustment over these rows; entries without a baseline in the study are left out."""
+    pairs = []
+    for e in entries:
+        if (
+            "total_cost_usd" not in e or e.get("kind", "study") != "study" or e.get("algorithm") != "sac"
+            or _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0
+        ):  # fmt: skip
+            continue
+        want = _empty_params(e["params"])
+        empty = [
+            x for x in entries
+            if "total_cost_usd" in x and x.get("kind", "study") == "study" and x.get("algorithm") == "sac"
+            and x["scenario"] == e["scenario"] and x["mix"] == "empty" and _empty_params(x["params"]) == want
+            and x["budget"] == e["budget"] and x["env"] == e["env"] and x.get("environment") == e.get("environment")
+        ]  # fmt: skip
+        if len(empty) == 1:
+            pairs.append((e, empty[0]))
+    return _bias_rows(pairs, records)
+
+
+def _empty_params(params: dict) -> dict:
+    """The settings of a SAC entry's empty-buffer baseline: its own, with an empty buffer, nothing kept and
+    the default (coupled) discount spelled out or not alike."""
+    out = {k: v for k, v in params.items() if k != "keep_demonstrations"}
+    if out.get("env_discount") == "coupled":
+        del out["env_discount"]
+    return {**out, "buffer": "empty"}
+
+
+def _bias_rows(pairs: list[tuple[dict, dict]], records: list[dict]) -> dict[str, list[dict]]:
+    """The rows of `buffer_bias` for (pre-filled entry, empty-buffer entry) pairs, per scenario, with the
+    one-sided upper bounds Bonferroni-adjusted over all of them."""
+    out: dict[str, list[dict]] = {}
+    errors: list[tuple[dict, float | None]] = []  # each row and its Welch standard error (USD), for the bounds
+    groups = defaultdict(list)
+    for r in records:
+        groups[_bias_key(r["run"]["method"], r["run"]["scenario"], r["run"]["params"], r["run"]["budget"],
+                         r["run"]["env"], r.get("environment"))].append(r)  # fmt: skip
+    for e, base in pairs:
         pre = groups[_bias_key(e["method"], e["scenario"], e["params"], e["budget"], e["env"], e.get("environment"))]
         emp = groups[
             _bias_key(base["method"], e["scenario"], base["params"], e["budget"], e["env"], e.get("environment"))
@@ -786,18 +850,20 @@ def report(results: str | Path, out: str | Path, extra_records: list[str | Path]
     entries = merge(records)
     gaps = gap_decomposition(entries)
     bias = buffer_bias(entries, records)
+    ablations = ablation_bias(entries, records)
     board = {
         "study": study["name"],
         "spec_sha256": study["spec_sha256"],
         "entries": entries,
         "gap_decomposition": gaps,
         "buffer_bias": bias,
+        "ablation_bias": ablations,
         "rejected": rejected,
     }
     jsonschema.validate(board, _schema("leaderboard.schema.json"))
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "leaderboard.json", board)
-    write_text_atomic(out / "leaderboard.md", markdown(entries, gaps, bias) + "\n")
+    write_text_atomic(out / "leaderboard.md", markdown(entries, gaps, bias, ablations) + "\n")
     paths = figures(entries, records, gaps, out / "figures")
     if out.resolve() != results.resolve():
         write_json(out / "study.json", study, sort_keys=False)
