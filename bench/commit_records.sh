@@ -24,15 +24,20 @@ while true; do
         # new records, and records a resumed study rewrote (an older directory's gain their environment)
         if ! cmp -s "$f" "$tracked/$name"; then cp "$f" "$tracked/$name.tmp" && mv "$tracked/$name.tmp" "$tracked/$name"; new=$((new + 1)); fi
     done
+    # a spec amended in the results directory (sbdata study run --amend): the published marker follows it
+    study=$(dirname "$tracked")
+    if [ -f "$study/study.json" ] && ! cmp -s "$results/study.json" "$study/study.json"; then
+        cp "$results/study.json" "$study/study.json.tmp" && mv "$study/study.json.tmp" "$study/study.json"
+        new=$((new + 1))
+    fi
     if [ "$new" -gt 0 ]; then
         # each finished run's training time, summed over every process it ran in (bench/train_times.py)
         times="$(dirname "$tracked")/train_times.csv"
         python bench/train_times.py "$results" "$times" || times=$tracked
         # a published study (study.json beside the records): its leaderboard and figures follow its records
-        study=$(dirname "$tracked")
         board=()
         if [ -f "$study/study.json" ] && python -m sbdata.cli study report "$study" --out "$study" > /dev/null; then
-            board=("$study/leaderboard.json" "$study/leaderboard.md" "$study/figures")
+            board=("$study/study.json" "$study/leaderboard.json" "$study/leaderboard.md" "$study/figures")
             if [ -n "$report" ] && python bench/report_tables.py "$study" "$study.toml" "$report" > /dev/null; then
                 board+=("$report")
             fi

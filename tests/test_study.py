@@ -221,8 +221,19 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     assert run_study(spec, out, workers=2, progress=False)["skipped"] == 6
 
     other = write(tmp_path, TINY_SPEC.replace("seeds = [0, 1]", "seeds = [0, 1, 2]"), "other.toml")
-    with pytest.raises(StudySpecError, match="from another spec"):
+    with pytest.raises(StudySpecError, match="from another spec .* a run of this spec too: --amend extends"):
         run_study(other, out, progress=False)
+    # --amend takes an edited spec whose runs include every record, and refuses one that orphans records
+    narrowed = write(tmp_path, TINY_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = ["empty"]'), "n.toml")
+    with pytest.raises(StudySpecError, match=r"its records sac-sb1-summer-s\d-\w+, .* are no runs of this spec"):
+        run_study(narrowed, out, progress=False, amend=True)
+    reworded = write(tmp_path, TINY_SPEC.replace('name = "tiny"', 'name = "tiny"\ndescription = "reworded"'), "r.toml")
+    first_sha = json.loads((out / "study.json").read_text())["spec_sha256"]
+    assert run_study(reworded, out, progress=False, amend=True)["skipped"] == 6
+    assert (out / "spec.toml").read_text() == reworded.read_text()
+    assert json.loads((out / "study.json").read_text())["amended_from"] == [first_sha]
+    assert run_study(spec, out, progress=False, amend=True)["skipped"] == 6  # and back
+    assert json.loads((out / "study.json").read_text())["spec_sha256"] == first_sha
 
     marker = json.loads((out / "study.json").read_text())
     assert list(marker["environments"]) == ['sb1-summer {"calibrated": false, "plan_scale": 0.15}']

@@ -17,7 +17,13 @@ def add_parser(commands) -> None:
     run.add_argument("spec", help="study spec, e.g. eval/smoke.toml")
     run.add_argument("--out", help="results directory (default: runs/study-<name>)")
     run.add_argument(
-        "--workers", type=positive_int, default=2, help="parallel worker processes (one torch thread each)"
+        "--workers", type=positive_int, default=2, help="parallel worker processes (one torch thread each; default 2)"
+    )
+    run.add_argument(
+        "--amend",
+        action="store_true",
+        help="take a results directory made by an earlier version of this spec, when every record in it is "
+        "still a run of this one (methods, seeds or mixes added)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--backend", choices=("local", "ray"), default="local")
@@ -58,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
             ray_address=args.ray_address,
             progress=not args.quiet,
             methods=args.methods,
+            amend=args.amend,
         )
         print(json.dumps(result, indent=2))
         for run_id in result["busy"]:

@@ -211,9 +211,17 @@ def stamp_records(spec: StudySpec, out: Path, envs: dict[str, str]) -> None:
             write_json(path, {**record, "environment": envs[run_env(run)[0]]})
 
 
-def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) -> tuple[StudySpec, Path]:
+def prepare(
+    spec_path: str | Path, out_dir: str | Path, progress: bool = False, amend: bool = False
+) -> tuple[StudySpec, Path]:
     """Check the spec and the results directory (refusing one made by another spec, or on scenarios that
-    have changed since: their records would mix with new ones), then set it up."""
+    have changed since: their records would mix with new ones), then set it up.
+
+    `amend`: take a directory made by an earlier version of the spec when every record in it is still a run
+    of this one (a run's id hashes all its settings, so the record is this spec's run to the bit): methods,
+    seeds or mixes added, or a method narrowed to the runs it has finished. The marker then holds this
+    spec's hash (and the earlier ones in `amended_from`), and `spec.toml` this spec.
+    """
     spec = read_spec(spec_path)
     out = Path(out_dir)
     if problem := directory_problem(out):
@@ -221,12 +229,24 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
     marker = out / "study.json"
     envs = environments(spec)
     old = read_json(marker, "study marker") if marker.exists() else None
+    amended = False
     if old is not None:
         if old.get("spec_sha256") != spec.sha256:
-            raise StudySpecError(
-                f"results directory {out} holds study {old.get('name')!r} from another spec "
-                f"(sha256 {str(old.get('spec_sha256', '?'))[:12]}…); use a new directory"
-            )
+            ids = {r.run_id for r in spec.runs()}
+            finished = [p.stem for p in (out / "records").glob("*.json") if not p.name.endswith(".failed.json")]
+            outside = sorted(run_id for run_id in finished if run_id not in ids)
+            why = ""
+            if outside:
+                more = " …" if len(outside) > 3 else ""
+                why = f"; its records {', '.join(outside[:3])}{more} are no runs of this spec"
+            elif not amend and old.get("name") == spec.name:
+                why = "; every record in it is a run of this spec too: --amend extends the directory to this spec"
+            if outside or not amend or old.get("name") != spec.name:
+                raise StudySpecError(
+                    f"results directory {out} holds study {old.get('name')!r} from another spec "
+                    f"(sha256 {str(old.get('spec_sha256', '?'))[:12]}…){why}; use a new directory"
+                )
+            amended = True
         if "environments" not in old:
             check_unrecorded_environments(spec, out)
             stamp_records(spec, out, envs)
@@ -238,11 +258,17 @@ def prepare(spec_path: str | Path, out_dir: str | Path, progress: bool = False) 
             )
     ensure_datasets(spec, progress=progress)
     warm_up(spec, progress=progress)
-    if old is None:
+    if old is None or amended:
         (out / "records").mkdir(parents=True, exist_ok=True)
         (out / "spec.toml").write_bytes(Path(spec_path).read_bytes())
-    if old is None or "environments" not in old:  # an older directory, checked above, gains them
-        write_json(marker, {"name": spec.name, "spec_sha256": spec.sha256, "environments": envs}, sort_keys=False)
+    if old is None or amended or "environments" not in old:  # an older directory, checked above, gains them
+        history = [*old.get("amended_from", []), old["spec_sha256"]] if amended else []
+        write_json(
+            marker,
+            {"name": spec.name, "spec_sha256": spec.sha256, "environments": envs}
+            | ({"amended_from": history} if history else {}),
+            sort_keys=False,
+        )
     (out / "records").mkdir(parents=True, exist_ok=True)
     return spec, out
 
@@ -304,9 +330,10 @@ def run_study(
     ray_address: str | None = None,
     progress: bool = True,
     methods: list[str] | None = None,
+    amend: bool = False,
 ) -> dict:
     """Run every unfinished run of the spec (of `methods` only, when given); returns counts of done,
-    skipped and busy runs, and the failed ones with their reasons."""
+    skipped and busy runs, and the failed ones with their reasons. `amend`: see `prepare`."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
     if backend not in ("local", "ray"):
@@ -316,7 +343,7 @@ def run_study(
     unknown = sorted(set(methods or ()) - set(names))
     if unknown or methods == []:
         raise StudySpecError(f"{spec_path}: no method {unknown or methods!r} in this spec; its methods are {names}")
-    spec, out = prepare(spec_path, out_dir, progress=progress)
+    spec, out = prepare(spec_path, out_dir, progress=progress, amend=amend)
     runs = [r for r in spec.runs() if methods is None or r.method in methods]
     pending = [r for r in runs if not (out / "records" / f"{r.run_id}.json").exists()]
     failed: dict[str, dict] = {}
