@@ -23,6 +23,11 @@ def signed(x: float, digits: int) -> str:
     return f"{x:+.{digits}f}".replace("-", "\N{MINUS SIGN}")
 
 
+def _ci(half: float | None) -> str:
+    """' ± 1.23', or nothing for a single seed."""
+    return "" if half is None else f" ± {half:.2f}"
+
+
 def results_table(board: dict, scenarios: list[str]) -> list[str]:
     """Every entry and baseline of each scenario, cheapest first (dollars a day, gap in % of the floor)."""
     lines = ["| scenario | method | buffer or dataset | seeds | converged | cost $ (mean ± 95% CI) | gap to floor "
@@ -41,7 +46,7 @@ def results_table(board: dict, scenarios: list[str]) -> list[str]:
                 continue
             n = len(e["seeds"])
             lines.append(f"| {scenario} | {e['method']} | {e['mix']} | {n} | {e['converged_seeds']}/{n} | "
-                         f"{cost(e):.2f} ± {e['total_cost_usd']['ci95']:.2f} | "
+                         f"{cost(e):.2f}{_ci(e['total_cost_usd']['ci95'])} | "
                          f"{signed(e['gap_to_floor_pct']['mean'], 1)}% | "
                          f"{e['normalised_score']['mean']:.0f} |")  # fmt: skip
     return lines

@@ -74,7 +74,7 @@ def test_the_reports_results_table_is_the_leaderboards(report, board):
         total = e["total_cost_usd"]
         assert seeds == str(len(e["seeds"])), where
         assert converged == f"{e['converged_seeds']}/{len(e['seeds'])}", where
-        assert cost == f"{total['mean']:.2f} ± {total['ci95']:.2f}", where
+        assert cost == f"{total['mean']:.2f}" + ("" if total["ci95"] is None else f" ± {total['ci95']:.2f}"), where
         assert gap == f"{signed(e['gap_to_floor_pct']['mean'], 1)}%", where
         assert score == f"{e['normalised_score']['mean']:.0f}", where
         seen.add((scenario, method, mix))
