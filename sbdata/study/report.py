@@ -332,7 +332,8 @@ def _bias_table(rows: list[dict], title: str) -> list[str]:
             else ""
         )
         mde = "" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"
-        conv = f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}"
+        counts = zip(r["converged"], (r["n_prefilled"], r["n_empty"]), strict=True)
+        conv = ", ".join("unknown" if k is None else f"{k}/{n}" for k, n in counts)
         at = r.get("at_common_iteration")
         at_text = ""
         if at is not None:
