@@ -1,6 +1,7 @@
-"""Rewrite eval/REPORT.md's tables of the converged study (its run count, "Where it stands" and "Pre-filled
-minus empty") from the study's committed leaderboard, so that they never lag its records; the prose
-around them is written by hand. `tests/test_report.py` checks the result independently.
+"""Rewrite eval/REPORT.md's tables of the converged study (its run count, "Where it stands", "Pre-filled
+minus empty" and, once there are ablation rows, "The ablations") from the study's committed leaderboard,
+so that they never lag its records; the prose around them is written by hand. `tests/test_report.py`
+checks the result independently.
 
     python bench/report_tables.py eval/converged eval/converged.toml eval/REPORT.md
 """
@@ -52,25 +53,52 @@ def results_table(board: dict, scenarios: list[str]) -> list[str]:
     return lines
 
 
-def bias_table(board: dict, scenarios: list[str]) -> list[str]:
-    """Pre-filled minus empty per scenario and mix (dollars a day)."""
-    lines = ["| scenario | pre-filled | seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
+def bias_table(board: dict, scenarios: list[str], key: str = "buffer_bias") -> list[str]:
+    """Pre-filled minus empty per scenario and mix (dollars a day): the leaderboard's `buffer_bias` rows, or
+    its `ablation_bias` rows (then with the ablation and its baseline named)."""
+    ablations = key == "ablation_bias"
+    named = "| ablation | empty-buffer baseline " if ablations else "| pre-filled "
+    lines = [f"| scenario {named}| seeds (pre-filled / empty) | converged seeds | difference $ | 95% CI $ | p | "
              "permutation p | upper bound $: one-sided 95%, Bonferroni | detectable $ | "
              "at the iteration all reached: difference $ [95% CI] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if ablations else "")]  # fmt: skip
     for scenario in scenarios:
         # fewest demonstrations first
-        for r in sorted(board["buffer_bias"].get(scenario, []), key=lambda r: int(re.sub(r"\D", "", r["mix"]) or 0)):
+        for r in sorted(board.get(key, {}).get(scenario, []), key=lambda r: (r["prefilled"], _count(r["mix"]))):
             at = r["at_common_iteration"]
-            lo, hi = (signed(x, 2) for x in r["ci95_usd"])
-            at_lo, at_hi = (signed(x, 2) for x in at["ci95_usd"])
-            lines.append(f"| {scenario} | {r['mix']} | {r['n_prefilled']} / {r['n_empty']} | "
+            at_text = f"{at['iteration']}: {signed(at['difference_usd'], 2)} {_interval(at['ci95_usd'])}".rstrip()
+            which = f"{r['prefilled']} {r['mix']} | {r['empty']} empty" if ablations else r["mix"]
+            lines.append(f"| {scenario} | {which} | {r['n_prefilled']} / {r['n_empty']} | "
                          f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']} | "
-                         f"{signed(r['difference_usd'], 2)} | [{lo}, {hi}] | {r['p_value']:.2f} | "
-                         f"{r['permutation_p']:.2f} | {signed(r['upper95_usd'], 2)} / "
-                         f"{signed(r['upper95_bonferroni_usd'], 2)} | {r['min_detectable_usd']:.2f} | "
-                         f"{at['iteration']}: {signed(at['difference_usd'], 2)} [{at_lo}, {at_hi}] |")  # fmt: skip
+                         f"{signed(r['difference_usd'], 2)} | {_interval(r['ci95_usd'])} | {_p(r['p_value'])} | "
+                         f"{_p(r.get('permutation_p'))} | {_upper(r)} | {_number(r['min_detectable_usd'])} | "
+                         f"{at_text} |")  # fmt: skip
     return lines
+
+
+def _interval(ci: list[float] | None) -> str:
+    """'[−4.34, +7.07]', or nothing where the seeds give no interval (one run a side, or no spread)."""
+    return "" if ci is None else f"[{signed(ci[0], 2)}, {signed(ci[1], 2)}]"
+
+
+def _p(p: float | None) -> str:
+    return "" if p is None else f"{p:.2f}"
+
+
+def _number(x: float | None) -> str:
+    return "" if x is None else f"{x:.2f}"
+
+
+def _upper(row: dict) -> str:
+    """'+5.96 / +8.83': the one-sided 95% upper bound, plain and Bonferroni-adjusted (nothing without them)."""
+    if "upper95_usd" not in row:
+        return ""
+    return f"{signed(row['upper95_usd'], 2)} / {signed(row['upper95_bonferroni_usd'], 2)}"
+
+
+def _count(mix: str) -> int:
+    """The number of demonstrations a mix names ('schedule:1440' -> 1440)."""
+    return int(re.sub(r"\D", "", mix) or 0)
 
 
 def replace_table(text: str, heading: str, lines: list[str]) -> str:
@@ -97,6 +125,10 @@ def main() -> None:
     text = HEADING.sub(f"## The converged buffer-mix study (interim: {done} of {runs} runs)", text, count=1)
     text = replace_table(text, "### Where it stands", results_table(board, spec.scenarios))
     text = replace_table(text, "### Pre-filled minus empty", bias_table(board, spec.scenarios))
+    if any(board.get("ablation_bias", {}).values()):
+        if "\n### The ablations\n" not in text:
+            raise SystemExit(f"{args.report}: the leaderboard has ablation rows and the report no '### The ablations'")
+        text = replace_table(text, "### The ablations", bias_table(board, spec.scenarios, "ablation_bias"))
     tmp = args.report.with_suffix(".md.tmp")
     tmp.write_text(text)
     tmp.replace(args.report)

@@ -81,20 +81,46 @@ def test_the_reports_results_table_is_the_leaderboards(report, board):
     assert seen == set(entries), f"entries the report leaves out: {sorted(set(entries) - seen)}"
 
 
-def test_the_reports_bias_table_is_the_leaderboards(report, board):
-    rows = table(report, "### Pre-filled minus empty")
-    bias = {(scenario, r["mix"]): r for scenario, group in board["buffer_bias"].items() for r in group}
+def interval(ci: list[float] | None) -> str:
+    return "" if ci is None else f"[{signed(ci[0], 2)}, {signed(ci[1], 2)}]"
+
+
+def check_bias_rows(rows: list[list[str]], bias: dict, named: bool) -> None:
+    """The report's rows of a bias table against the leaderboard's rows. `named`: an ablation table, keyed
+    by (scenario, ablation, mix) and naming the baseline in a cell; else keyed by (scenario, mix)."""
     assert len(rows) == len(bias)
-    for scenario, mix, seeds, converged, diff, ci, p, perm, upper, detectable, common in rows:
-        r = bias[(scenario, mix)]
-        where = f"REPORT.md, bias {scenario} {mix}"
+    for row in rows:
+        if named:
+            scenario, which, baseline, *cells = row
+            r = bias[(scenario, *which.split(" "))]
+            assert baseline == f"{r['empty']} empty", which
+        else:
+            scenario, mix, *cells = row
+            r = bias[(scenario, mix)]
+        where = f"REPORT.md, {scenario} {r['prefilled']} {r['mix']}"
+        seeds, converged, diff, ci, p, perm, upper, detectable, common = cells
         assert seeds == f"{r['n_prefilled']} / {r['n_empty']}", where
         assert converged == f"{r['converged'][0]}/{r['n_prefilled']}, {r['converged'][1]}/{r['n_empty']}", where
-        assert diff == signed(r["difference_usd"], 2), where
-        assert ci == f"[{signed(r['ci95_usd'][0], 2)}, {signed(r['ci95_usd'][1], 2)}]", where
-        assert (p, perm) == (f"{r['p_value']:.2f}", f"{r['permutation_p']:.2f}"), where
-        assert upper == f"{signed(r['upper95_usd'], 2)} / {signed(r['upper95_bonferroni_usd'], 2)}", where
-        assert detectable == f"{r['min_detectable_usd']:.2f}", where
+        assert (diff, ci) == (signed(r["difference_usd"], 2), interval(r["ci95_usd"])), where
+        assert p == ("" if r["p_value"] is None else f"{r['p_value']:.2f}"), where
+        assert perm == ("" if r.get("permutation_p") is None else f"{r['permutation_p']:.2f}"), where
+        if "upper95_usd" in r:
+            assert upper == f"{signed(r['upper95_usd'], 2)} / {signed(r['upper95_bonferroni_usd'], 2)}", where
+        else:
+            assert upper == "", where
+        assert detectable == ("" if r["min_detectable_usd"] is None else f"{r['min_detectable_usd']:.2f}"), where
         at = r["at_common_iteration"]
-        lo, hi = (signed(x, 2) for x in at["ci95_usd"])
-        assert common == f"{at['iteration']}: {signed(at['difference_usd'], 2)} [{lo}, {hi}]", where
+        assert common == f"{at['iteration']}: {signed(at['difference_usd'], 2)} {interval(at['ci95_usd'])}".strip()
+
+
+def test_the_reports_bias_tables_are_the_leaderboards(report, board):
+    for key, heading in (("buffer_bias", "### Pre-filled minus empty"), ("ablation_bias", "### The ablations")):
+        named = key == "ablation_bias"
+        bias = {
+            (s, r["prefilled"], r["mix"]) if named else (s, r["mix"]): r
+            for s, group in board.get(key, {}).items()
+            for r in group
+        }
+        if not bias and f"\n{heading}\n" not in report:
+            continue
+        check_bias_rows(table(report, heading), bias, named)
