@@ -313,6 +313,11 @@ def test_methods_pick_runs_and_a_run_another_runner_claims_is_left_to_it(tiny_da
     with pytest.raises(StudySpecError, match=r"no method \['nope'\] in this spec; its methods are \['sac', 'bc'\]"):
         run_study(spec, out, methods=["sac", "nope"], progress=False)
     assert not out.exists(), "a refused command writes nothing"
+    with pytest.raises(
+        StudySpecError, match=r"no scenario \['sb1-nope'\] in this spec; its scenarios are \['sb1-summer'\]"
+    ):
+        run_study(spec, out, scenarios=["sb1-nope"], progress=False)
+    assert not out.exists()
     bc = [r.run_id for r in read_spec(spec).runs() if r.method == "bc"]
     with claim(out / "runs" / f"{bc[0]}.claim") as mine:  # as if another runner trained it now
         assert mine
@@ -322,6 +327,7 @@ def test_methods_pick_runs_and_a_run_another_runner_claims_is_left_to_it(tiny_da
     assert not (out / "runs" / bc[0]).exists()
     assert run_study(spec, out, workers=1, methods=["bc"], progress=False)["done"] == 1  # its claim is free now
     assert main(["study", "run", str(spec), "--out", str(out), "--methods", "bc", "--quiet"]) == 0
+    assert main(["study", "run", str(spec), "--out", str(out), "--methods", "bc", "--scenarios", "sb1-summer"]) == 0
 
 
 def test_report_refuses_a_directory_that_is_not_a_study(tmp_path):

@@ -35,6 +35,12 @@ def add_parser(commands) -> None:
         metavar="NAME,...",
         help="run only these methods of the spec (several runners may share one --out: each claims its runs)",
     )
+    run.add_argument(
+        "--scenarios",
+        type=lambda text: [s for s in text.split(",") if s],
+        metavar="NAME,...",
+        help="run only the runs in these scenarios of the spec",
+    )
     rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
     rep.add_argument("results")
     rep.add_argument("--out", required=True, help="where leaderboard.json, leaderboard.md and figures/ go")
@@ -65,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             methods=args.methods,
             amend=args.amend,
+            scenarios=args.scenarios,
         )
         print(json.dumps(result, indent=2))
         for run_id in result["busy"]:

@@ -4,7 +4,8 @@ A results directory holds `study.json` (the spec's name and sha256), a copy of t
 (each trainer's run directory) and `records/<id>.json` (one JSON record per finished run). Rerunning
 skips finished runs and resumes unfinished ones from their checkpoints; a run that fails is retried
 once, then reported in `records/<id>.failed.json`. A directory made by another spec is refused.
-`methods` runs only the named methods' runs (the offline baselines on one machine, SAC on another).
+`methods` runs only the named methods' runs (the offline baselines on one machine, SAC on another), and
+`scenarios` only the runs in those scenarios.
 Each run is claimed while it trains (an exclusive lock on `runs/<id>.claim`), so several runners can
 share one results directory: a run another runner holds is left to it and reported as busy.
 
@@ -331,8 +332,9 @@ def run_study(
     progress: bool = True,
     methods: list[str] | None = None,
     amend: bool = False,
+    scenarios: list[str] | None = None,
 ) -> dict:
-    """Run every unfinished run of the spec (of `methods` only, when given); returns counts of done,
+    """Run every unfinished run of the spec (of `methods` and in `scenarios` only, when given); returns counts of done,
     skipped and busy runs, and the failed ones with their reasons. `amend`: see `prepare`."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
@@ -343,8 +345,16 @@ def run_study(
     unknown = sorted(set(methods or ()) - set(names))
     if unknown or methods == []:
         raise StudySpecError(f"{spec_path}: no method {unknown or methods!r} in this spec; its methods are {names}")
+    unknown = sorted(set(scenarios or ()) - set(spec.scenarios))
+    if unknown or scenarios == []:
+        raise StudySpecError(
+            f"{spec_path}: no scenario {unknown or scenarios!r} in this spec; its scenarios are {spec.scenarios}"
+        )
     spec, out = prepare(spec_path, out_dir, progress=progress, amend=amend)
-    runs = [r for r in spec.runs() if methods is None or r.method in methods]
+    runs = [
+        r for r in spec.runs()
+        if (methods is None or r.method in methods) and (scenarios is None or r.scenario in scenarios)
+    ]  # fmt: skip
     pending = [r for r in runs if not (out / "records" / f"{r.run_id}.json").exists()]
     failed: dict[str, dict] = {}
     busy: list[str] = []
