@@ -99,3 +99,11 @@ def tiny_datasets(tiny_env, tmp_path_factory):
             os.environ.pop(k, None)
         else:
             os.environ[k] = v
+
+
+@pytest.fixture()
+def real_catalogue(monkeypatch):
+    """The repository's catalogue (another fixture may have pointed SBDATA_CATALOGUE at a tiny one)."""
+    from sbdata.datasets.recipes import SHIPPED_CATALOGUE
+
+    monkeypatch.setenv("SBDATA_CATALOGUE", str(SHIPPED_CATALOGUE))

@@ -46,7 +46,7 @@ def board() -> dict:
     return json.loads((STUDY / "leaderboard.json").read_text())
 
 
-def test_the_report_counts_the_committed_records(report):
+def test_the_report_counts_the_committed_records(report, real_catalogue):
     records = len(list((STUDY / "records").glob("*.json")))
     runs = len(read_spec(EVAL / "converged.toml").runs())
     interim = re.search(r"## The converged buffer-mix study \(interim: (\d+) of (\d+) runs\)", report)

@@ -104,14 +104,6 @@ def test_grid_expansion(tiny_datasets, tmp_path):
     assert {r.params["env_discount"] for r in runs if r.algorithm == "sac"} == {"coupled", "ignore"}
 
 
-@pytest.fixture()
-def real_catalogue(monkeypatch):
-    """The repository's catalogue (another fixture may have pointed SBDATA_CATALOGUE at a tiny one)."""
-    from sbdata.datasets.recipes import SHIPPED_CATALOGUE
-
-    monkeypatch.setenv("SBDATA_CATALOGUE", str(SHIPPED_CATALOGUE))
-
-
 def test_methods_narrow_scenarios_and_override_the_budget(tmp_path, real_catalogue):
     text = (
         TINY_SPEC.replace('["sb1-summer"]', '["sb1-summer", "sb1-winter"]')
