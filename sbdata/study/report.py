@@ -684,21 +684,23 @@ def ablation_bias(entries: list[dict], records: list[dict]) -> dict[str, list[di
     adjustment over these rows; entries without a baseline in the study are left out."""
     pairs = []
     for e in entries:
-        if (
-            "total_cost_usd" not in e or e.get("kind", "study") != "study" or e.get("algorithm") != "sac"
-            or _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0
-        ):  # fmt: skip
+        if not _is_study_sac(e) or _is_plain_sac(e) or schedule_fraction(e["mix"]) != 1.0:
             continue
         want = _empty_params(e["params"])
         empty = [
             x for x in entries
-            if "total_cost_usd" in x and x.get("kind", "study") == "study" and x.get("algorithm") == "sac"
-            and x["scenario"] == e["scenario"] and x["mix"] == "empty" and _empty_params(x["params"]) == want
-            and x["budget"] == e["budget"] and x["env"] == e["env"] and x.get("environment") == e.get("environment")
+            if _is_study_sac(x) and x["scenario"] == e["scenario"] and x["mix"] == "empty"
+            and _empty_params(x["params"]) == want and x["budget"] == e["budget"] and x["env"] == e["env"]
+            and x.get("environment") == e.get("environment")
         ]  # fmt: skip
         if len(empty) == 1:
             pairs.append((e, empty[0]))
     return _bias_rows(pairs, records)
+
+
+def _is_study_sac(entry: dict) -> bool:
+    """A SAC entry of the study's own runs, with costs (not a baseline row or an evaluated agent)."""
+    return "total_cost_usd" in entry and entry.get("kind", "study") == "study" and entry.get("algorithm") == "sac"
 
 
 def _empty_params(params: dict) -> dict:
