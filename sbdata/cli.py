@@ -209,7 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=0,
         metavar="N",
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
-        "a second grid run of every fitting date)",
+        "a second grid run of every fitting date; the network ships without the modes' cell weights, which stay in "
+        "--work)",
     )
     fz.add_argument(
         "--excitation",

@@ -255,8 +255,10 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     the grid on every held-out date and, with `week`, on the whole week after them (held out).
 
     modes_per_zone > 0: the state carries that many modes a zone (`fitted_modes`), which takes a second
-    grid run of every fitting date, for the snapshots. excitation: every fitting date is recorded once more
-    under the `excitation_policies` and fitted with the rest (the checks use the fitting policies only)."""
+    grid run of every fitting date, for the snapshots; the network is written without the modes' cell
+    weights (its reset states are stored with it; the weights stay in work_dir). excitation: every fitting
+    date is recorded once more under the `excitation_policies` and fitted with the rest (the checks use the
+    fitting policies only)."""
     from sbdata.scenarios import grid_run_fields
 
     clock = time.perf_counter()
@@ -282,7 +284,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     name = scenario.network_name()
     (out_dir / "zone").mkdir(parents=True, exist_ok=True)
     (out_dir / "reset").mkdir(parents=True, exist_ok=True)
-    params.save(out_dir / "zone" / f"{name}.npz")
+    params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (below)
     model = ZoneModel.from_params(params, grid.floorplan)
     np.savez_compressed(out_dir / "reset" / f"{scenario.reset_key()}.npz", nodes=model.field_to_nodes(fields))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)

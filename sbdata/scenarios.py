@@ -351,7 +351,7 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
     if scenario.run_start is not None:
         return day_reset_fields(scenario, building, progress)[scenario.run_dates().index(scenario.start_local[:10])]
     if building.fidelity == "zone":
-        nodes = _stored_nodes(scenario)
+        nodes = _stored_nodes(scenario, building.thermal.params.n_nodes)
         if nodes is not None:
             return nodes
         field = grid_reset_field(scenario, progress=progress)
@@ -359,13 +359,23 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
     return grid_reset_field(scenario, progress=progress)
 
 
-def _stored_nodes(scenario: Scenario) -> np.ndarray | None:
-    """The scenario's reset field as node temperatures, from the cache or the package's data (None: neither)."""
+def _stored_nodes(scenario: Scenario, n_nodes: int) -> np.ndarray | None:
+    """The scenario's reset state(s) for a network of `n_nodes` (node temperatures K, then any modes'
+    coefficients), from the cache or the package's data (None: neither has the file)."""
+    found = []
     for base in (cache_dir() / "reset", DATA_DIR / "reset"):
         path = base / f"{scenario.reset_key()}.npz"
         if path.exists():
             with np.load(path) as d:
-                return d["nodes"]
+                if d["nodes"].shape[-1] == n_nodes:
+                    return d["nodes"]
+                found.append(f"{path} ({d['nodes'].shape[-1]})")
+    if found:
+        raise ScenarioError(
+            f"{scenario.name}: the stored reset states do not fit its zone network of {n_nodes} state values: "
+            f"{', '.join(found)}; they come from another network: refit with `sbdata fit-zone {scenario.name}`, "
+            "which writes the network and its reset states together"
+        )
     return None
 
 
@@ -373,7 +383,7 @@ def day_reset_fields(scenario: Scenario, building: Building, progress: bool = Fa
     """The reset field of every day of the scenario's continuous run, in `run_dates()` order: (days, nodes)
     node temperatures at zone fidelity (shipped or cached), (days, H, W) grids at grid fidelity."""
     if building.fidelity == "zone":
-        nodes = _stored_nodes(scenario)
+        nodes = _stored_nodes(scenario, building.thermal.params.n_nodes)
         return nodes if nodes is not None else building.thermal.field_to_nodes(grid_run_fields(scenario, progress))
     return grid_run_fields(scenario, progress)
 

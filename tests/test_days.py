@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from sbdata.scenarios import ScenarioError, get_scenario
 from sbdata.sim.clock import parse_time
@@ -193,6 +196,33 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     zone = build(tiny_days, fidelity="zone", zone_params=params)
     assert zone.thermal.params.n_modes == n_zones
     assert all(np.isfinite(d["zone_temp_rmse_k"]) for d in report["days"])
+    # The network is written without the modes' cell weights (they stay in the work folder): it steps its
+    # stored reset states as they are, and refuses, naming the fix, to project a grid field.
+    assert params.modes is None
+    saved = sp.load_npz(tmp_path / "work" / f"modes-{tiny_days.reset_key()}-1.npz")
+    assert saved.shape[0] == n_zones
+    with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+        state = zone.thermal.initial(d["nodes"][0], 1)
+    with_weights = build(tiny_days, fidelity="zone", zone_params=dataclasses.replace(params, modes=saved))
+    q, out_k = np.full((1, n_zones), 500.0), np.full(1, 280.0)
+    np.testing.assert_array_equal(
+        zone.thermal.advance(state, q, out_k)[0], with_weights.thermal.advance(state, q, out_k)[0]
+    )
+    with pytest.raises(ValueError, match="saved without their cell weights.*fit-zone --modes"):
+        zone.thermal.field_to_nodes(np.full(zone.floorplan.shape, 290.0))
+    # Reset states stored for another network (a stale cache) are refused by name, not stepped.
+    from sbdata.scenarios import cache_dir, day_reset_fields
+
+    cached = cache_dir() / "reset" / f"{tiny_days.reset_key()}.npz"
+    np.savez_compressed(cached, nodes=np.full((3, params.n_nodes - n_zones), 290.0))
+    try:
+        with pytest.raises(ScenarioError, match=f"do not fit its zone network of {params.n_nodes}.*fit-zone"):
+            day_reset_fields(tiny_days, zone)
+        with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+            np.savez_compressed(cached, nodes=d["nodes"])
+        assert day_reset_fields(tiny_days, zone).shape == (3, params.n_nodes)
+    finally:
+        cached.unlink()
 
 
 def test_fit_across_days_with_excitation_fits_on_the_identification_days_too(tiny_days, tmp_path):

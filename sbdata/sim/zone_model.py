@@ -57,7 +57,15 @@ class ZoneParams:
     layer_edges: tuple[int, int] = LAYER_EDGES_CELLS
     meta: dict = field(default_factory=dict)
     centre_cells: int = 0  # > 0: core air farther than this many cells from the zone's boundary is a node
-    modes: sp.csr_matrix | None = None  # (n_modes, H*W): each mode's weights over cells, rows orthonormal
+    # (n_modes, H*W): each mode's weights over cells, rows orthonormal. Only projecting a grid field onto
+    # the state needs it; a network saved without it (`save(modes_matrix=False)`) still steps its modes.
+    modes: sp.csr_matrix | None = None
+
+    def __post_init__(self) -> None:
+        if self.modes is not None and self.modes.shape[0] != self.n_modes:
+            raise ValueError(
+                f"zone parameters: {self.modes.shape[0]} modes in the matrix, {self.n_modes} mode nodes in the state"
+            )
 
     @property
     def n_nodes(self) -> int:
@@ -65,9 +73,11 @@ class ZoneParams:
 
     @property
     def n_modes(self) -> int:
-        return 0 if self.modes is None else self.modes.shape[0]
+        return int(np.count_nonzero(self.node_layer == MODE_LAYER))
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: str | Path, modes_matrix: bool = True) -> None:
+        """Write the network; modes_matrix=False leaves out the modes' cell weights (a shipped network's
+        resets are stored states, so it steps without them; 15 MB for SB1 at 2 modes a zone)."""
         np.savez_compressed(
             path,
             node_zone=self.node_zone,
@@ -89,7 +99,7 @@ class ZoneParams:
             centre_cells=np.array(self.centre_cells),
             **(
                 {}
-                if self.modes is None
+                if self.modes is None or not modes_matrix
                 else {
                     "modes_data": self.modes.data,
                     "modes_indices": self.modes.indices,
@@ -336,6 +346,12 @@ class ZoneModel:
         """The state (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean (K), then the modes'
         coefficients (K, projections of the field on them)."""
         p = self.params
+        if p.n_modes and p.modes is None:
+            raise ValueError(
+                f"this zone network carries {p.n_modes} modes but was saved without their cell weights, so it "
+                "cannot project a grid field onto its state (its reset states are stored with it); refit it "
+                "with `sbdata fit-zone --modes N --work DIR` to project fields (the weights stay in DIR)"
+            )
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
         return fields_to_state(self.cell_node, p.n_nodes - p.n_modes, p.modes, f)
 
