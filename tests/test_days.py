@@ -221,8 +221,21 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
         with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
             np.savez_compressed(cached, nodes=d["nodes"])
         assert day_reset_fields(tiny_days, zone).shape == (3, params.n_nodes)
+        # Installed (network and states in the cache), a user's env resets and steps on its held-out date.
+        from sbdata.env import SB1Env
+
+        network = cache_dir() / "zone" / f"{tiny_days.network_name()}.npz"
+        network.parent.mkdir(exist_ok=True)
+        network.write_bytes((tmp_path / report["network"]).read_bytes())
+        env = SB1Env(scenario=tiny_days, fidelity="zone")
+        obs, _ = env.reset(seed=0, options={"date": tiny_days.held_out_dates()[0]})
+        assert env.core.state.temp.shape == (1, params.n_nodes)
+        for _ in range(3):
+            obs, reward, *_ = env.step(np.zeros(2, np.float32))
+        assert np.isfinite(obs).all() and np.isfinite(reward)
     finally:
         cached.unlink()
+        (cache_dir() / "zone" / f"{tiny_days.network_name()}.npz").unlink(missing_ok=True)
 
 
 def test_fit_across_days_with_excitation_fits_on_the_identification_days_too(tiny_days, tmp_path):
