@@ -1,7 +1,7 @@
-"""Rewrite eval/REPORT.md's tables of the converged study (its run count, "Where it stands", "Pre-filled
-minus empty" and, once there are ablation rows, "The ablations") from the study's committed leaderboard,
-so that they never lag its records; the prose around them is written by hand. `tests/test_report.py`
-checks the result independently.
+"""Rewrite eval/REPORT.md's tables of the converged study (its run count, "Where it stands" and its list of
+runs not yet run, "Pre-filled minus empty" and, once there are ablation rows, "The ablations") from the
+study's committed leaderboard, so that they never lag its records; the prose around them is written by hand.
+`tests/test_report.py` checks the result independently.
 
     python bench/report_tables.py eval/converged eval/converged.toml eval/REPORT.md
 """
@@ -17,6 +17,7 @@ from sbdata.study.spec import read_spec
 
 BASELINES = {"floor (floor)": "floor (searched)", "schedule": "schedule", "random": "random"}
 HEADING = re.compile(r"^## The converged buffer-mix study \(interim: \d+ of \d+ runs\)$", re.M)
+MISSING = re.compile(r"Not yet run \(\d+ of \d+\):")
 
 
 def signed(x: float, digits: int) -> str:
@@ -101,6 +102,34 @@ def _count(mix: str) -> int:
     return int(re.sub(r"\D", "", mix) or 0)
 
 
+def missing_lines(spec, done: set[str]) -> list[str]:
+    """The spec's runs without a record, a bullet per method and buffer or dataset, in the spec's order:
+    '- sac-kept-demonstrations, schedule:14400: sb1-winter seed 2; sb1-shoulder seeds 0, 1, 2'."""
+    groups: dict[tuple[str, str], dict[str, list[int]]] = {}
+    for run in spec.runs():
+        if run.run_id not in done:
+            mix = run.params.get("buffer", run.params.get("dataset", ""))
+            groups.setdefault((run.method, mix), {}).setdefault(run.scenario, []).append(run.seed)
+    lines = []
+    for (method, mix), scenarios in groups.items():
+        where = "; ".join(
+            f"{scenario} seed{'s' if len(seeds) > 1 else ''} {', '.join(map(str, seeds))}"
+            for scenario, seeds in scenarios.items()
+        )
+        lines.append(f"- {method}, {mix}: {where}")
+    return lines
+
+
+def replace_missing(text: str, lines: list[str], missing: int, runs: int) -> str:
+    """`text` with 'Not yet run (N of M):' counting `missing` of `runs` and its bullets replaced by `lines`."""
+    match = MISSING.search(text)
+    if match is None:
+        raise SystemExit("the report has no 'Not yet run (N of M):' list")
+    rest = text[match.end() :].split("\n")
+    end = next(i for i in range(1, len(rest)) if not rest[i].startswith("- "))
+    return text[: match.start()] + f"Not yet run ({missing} of {runs}):" + "\n".join([""] + lines + rest[end:])
+
+
 def replace_table(text: str, heading: str, lines: list[str]) -> str:
     """`text` with the first table under `heading` replaced by `lines`."""
     rows = text.split("\n")
@@ -121,9 +150,13 @@ def main() -> None:
     text = args.report.read_text()
     if not HEADING.search(text):
         raise SystemExit(f"{args.report}: no '## The converged buffer-mix study (interim: N of M runs)' heading")
-    done, runs = len(list((args.study / "records").glob("*.json"))), len(spec.runs())
+    done_ids = {p.stem for p in (args.study / "records").glob("*.json")}
+    done, runs = len(done_ids), len(spec.runs())
     text = HEADING.sub(f"## The converged buffer-mix study (interim: {done} of {runs} runs)", text, count=1)
     text = replace_table(text, "### Where it stands", results_table(board, spec.scenarios))
+    if done < runs:
+        missing = [r for r in spec.runs() if r.run_id not in done_ids]
+        text = replace_missing(text, missing_lines(spec, done_ids), len(missing), runs)
     text = replace_table(text, "### Pre-filled minus empty", bias_table(board, spec.scenarios))
     if any(board.get("ablation_bias", {}).values()):
         if "\n### The ablations\n" not in text:

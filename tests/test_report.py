@@ -124,3 +124,29 @@ def test_the_reports_bias_tables_are_the_leaderboards(report, board):
         if not bias and f"\n{heading}\n" not in report:
             continue
         check_bias_rows(table(report, heading), bias, named)
+
+
+def test_the_reports_list_of_runs_not_yet_run_is_the_specs_runs_without_a_record(report, real_catalogue):
+    """'Not yet run (N of M):' and its bullets ('- method, mix: scenario seeds 0, 1; ...') name exactly the
+    spec's runs that have no committed record (none once the study is finished)."""
+    done = {p.stem for p in (STUDY / "records").glob("*.json")}
+    runs = read_spec(EVAL / "converged.toml").runs()
+    expected = {
+        (r.method, r.params.get("buffer", r.params.get("dataset", "")), r.scenario, r.seed)
+        for r in runs
+        if r.run_id not in done
+    }
+    match = re.search(r"Not yet run \((\d+) of (\d+)\):\n((?:- .*\n)*)", report)
+    if not expected:
+        assert match is None, "the study is finished, but the report still lists runs not yet run"
+        return
+    assert match, "runs are missing, and the report has no 'Not yet run (N of M):' list"
+    assert (int(match[1]), int(match[2])) == (len(expected), len(runs))
+    listed = set()
+    for line in match[3].splitlines():
+        method, rest = line[2:].split(", ", 1)
+        mix, where = rest.split(": ", 1)
+        for part in where.split("; "):
+            scenario, seeds = re.fullmatch(r"(\S+) seeds? ([\d, ]+)", part).groups()
+            listed |= {(method, mix, scenario, int(seed)) for seed in seeds.split(", ")}
+    assert listed == expected
