@@ -102,14 +102,13 @@ def _count(mix: str) -> int:
     return int(re.sub(r"\D", "", mix) or 0)
 
 
-def missing_lines(spec, done: set[str]) -> list[str]:
-    """The spec's runs without a record, a bullet per method and buffer or dataset, in the spec's order:
+def missing_lines(missing: list) -> list[str]:
+    """Runs without a record (`RunSpec`s, in the spec's order), a bullet per method and buffer or dataset:
     '- sac-kept-demonstrations, schedule:14400: sb1-winter seed 2; sb1-shoulder seeds 0, 1, 2'."""
     groups: dict[tuple[str, str], dict[str, list[int]]] = {}
-    for run in spec.runs():
-        if run.run_id not in done:
-            mix = run.params.get("buffer", run.params.get("dataset", ""))
-            groups.setdefault((run.method, mix), {}).setdefault(run.scenario, []).append(run.seed)
+    for run in missing:
+        mix = run.params.get("buffer", run.params.get("dataset", ""))
+        groups.setdefault((run.method, mix), {}).setdefault(run.scenario, []).append(run.seed)
     lines = []
     for (method, mix), scenarios in groups.items():
         where = "; ".join(
@@ -151,12 +150,13 @@ def main() -> None:
     if not HEADING.search(text):
         raise SystemExit(f"{args.report}: no '## The converged buffer-mix study (interim: N of M runs)' heading")
     done_ids = {p.stem for p in (args.study / "records").glob("*.json")}
-    done, runs = len(done_ids), len(spec.runs())
+    all_runs = spec.runs()
+    done, runs = len(done_ids), len(all_runs)
     text = HEADING.sub(f"## The converged buffer-mix study (interim: {done} of {runs} runs)", text, count=1)
     text = replace_table(text, "### Where it stands", results_table(board, spec.scenarios))
     if done < runs:
-        missing = [r for r in spec.runs() if r.run_id not in done_ids]
-        text = replace_missing(text, missing_lines(spec, done_ids), len(missing), runs)
+        missing = [r for r in all_runs if r.run_id not in done_ids]
+        text = replace_missing(text, missing_lines(missing), len(missing), runs)
     text = replace_table(text, "### Pre-filled minus empty", bias_table(board, spec.scenarios))
     if any(board.get("ablation_bias", {}).values()):
         if "\n### The ablations\n" not in text:

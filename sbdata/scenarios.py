@@ -367,9 +367,10 @@ def _stored_nodes(scenario: Scenario, n_nodes: int) -> np.ndarray | None:
         path = base / f"{scenario.reset_key()}.npz"
         if path.exists():
             with np.load(path) as d:
-                if d["nodes"].shape[-1] == n_nodes:
-                    return d["nodes"]
-                found.append(f"{path} ({d['nodes'].shape[-1]})")
+                nodes = d["nodes"]
+            if nodes.shape[-1] == n_nodes:
+                return nodes
+            found.append(f"{path} ({nodes.shape[-1]})")
     if found:
         raise ScenarioError(
             f"{scenario.name}: the stored reset states do not fit its zone network of {n_nodes} state values: "
