@@ -16,8 +16,8 @@ from pathlib import Path
 from sbdata.study.spec import read_spec
 
 BASELINES = {"floor (floor)": "floor (searched)", "schedule": "schedule", "random": "random"}
-HEADING = re.compile(r"^## The converged buffer-mix study \(interim: \d+ of \d+ runs\)$", re.M)
-MISSING = re.compile(r"Not yet run \(\d+ of \d+\):")
+HEADING = re.compile(r"^## The converged buffer-mix study \((?:interim: \d+ of )?\d+ runs\)$", re.M)
+MISSING = re.compile(r" ?Not yet run \(\d+ of \d+\):")
 
 
 def signed(x: float, digits: int) -> str:
@@ -120,13 +120,18 @@ def missing_lines(missing: list) -> list[str]:
 
 
 def replace_missing(text: str, lines: list[str], missing: int, runs: int) -> str:
-    """`text` with 'Not yet run (N of M):' counting `missing` of `runs` and its bullets replaced by `lines`."""
+    """`text` with ' Not yet run (N of M):' counting `missing` of `runs` and its bullets replaced by `lines`;
+    with none missing, the sentence and its bullets removed."""
     match = MISSING.search(text)
     if match is None:
+        if not missing:
+            return text
         raise SystemExit("the report has no 'Not yet run (N of M):' list")
     rest = text[match.end() :].split("\n")
     end = next(i for i in range(1, len(rest)) if not rest[i].startswith("- "))
-    return text[: match.start()] + f"Not yet run ({missing} of {runs}):" + "\n".join([""] + lines + rest[end:])
+    if not missing:
+        return text[: match.start()] + "\n".join([""] + rest[end:])
+    return text[: match.start()] + f" Not yet run ({missing} of {runs}):" + "\n".join([""] + lines + rest[end:])
 
 
 def replace_table(text: str, heading: str, lines: list[str]) -> str:
@@ -148,15 +153,15 @@ def main() -> None:
     spec = read_spec(args.spec)
     text = args.report.read_text()
     if not HEADING.search(text):
-        raise SystemExit(f"{args.report}: no '## The converged buffer-mix study (interim: N of M runs)' heading")
+        raise SystemExit(f"{args.report}: no '## The converged buffer-mix study ([interim: N of ]M runs)' heading")
     done_ids = {p.stem for p in (args.study / "records").glob("*.json")}
     all_runs = spec.runs()
     done, runs = len(done_ids), len(all_runs)
-    text = HEADING.sub(f"## The converged buffer-mix study (interim: {done} of {runs} runs)", text, count=1)
+    progress = f"interim: {done} of {runs} runs" if done < runs else f"{runs} runs"
+    text = HEADING.sub(f"## The converged buffer-mix study ({progress})", text, count=1)
     text = replace_table(text, "### Where it stands", results_table(board, spec.scenarios))
-    if done < runs:
-        missing = [r for r in all_runs if r.run_id not in done_ids]
-        text = replace_missing(text, missing_lines(missing), len(missing), runs)
+    missing = [r for r in all_runs if r.run_id not in done_ids]
+    text = replace_missing(text, missing_lines(missing), len(missing), runs)
     text = replace_table(text, "### Pre-filled minus empty", bias_table(board, spec.scenarios))
     if any(board.get("ablation_bias", {}).values()):
         if "\n### The ablations\n" not in text:

@@ -3,6 +3,7 @@ digit, so that a record landing and a report not rewritten (or a number typed by
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import re
 from pathlib import Path
@@ -150,3 +151,23 @@ def test_the_reports_list_of_runs_not_yet_run_is_the_specs_runs_without_a_record
             scenario, seeds = re.fullmatch(r"(\S+) seeds? ([\d, ]+)", part).groups()
             listed |= {(method, mix, scenario, int(seed)) for seed in seeds.split(", ")}
     assert listed == expected
+
+
+def test_report_tables_drops_the_list_once_the_study_is_finished():
+    """bench/report_tables.py rewrites 'Not yet run (N of M):' while runs are missing, and removes that
+    sentence and its bullets (keeping the paragraph's other text) once none are."""
+    path = EVAL.parent / "bench" / "report_tables.py"
+    spec = importlib.util.spec_from_file_location("bench_report_tables", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    text = "Every entry has its seeds. Not yet run (2 of 9):\n- cql, floor:1.0: sb1-winter seeds 0, 1\n\n### Next\n"
+    assert module.replace_missing(text, ["- cql, floor:1.0: sb1-winter seed 1"], 1, 9) == (
+        "Every entry has its seeds. Not yet run (1 of 9):\n- cql, floor:1.0: sb1-winter seed 1\n\n### Next\n"
+    )
+    assert module.replace_missing(text, [], 0, 9) == "Every entry has its seeds.\n\n### Next\n"
+    assert module.replace_missing("Every entry has its seeds.\n", [], 0, 9) == "Every entry has its seeds.\n"
+    with pytest.raises(SystemExit, match="no 'Not yet run"):
+        module.replace_missing("Every entry has its seeds.\n", ["- cql, floor:1.0: sb1-winter seed 1"], 1, 9)
+    for heading in ("## The converged buffer-mix study (interim: 126 of 137 runs)",
+                    "## The converged buffer-mix study (137 runs)"):  # fmt: skip
+        assert module.HEADING.search(f"intro\n{heading}\ntext"), heading
