@@ -9,7 +9,7 @@ import jsonschema
 import pytest
 
 from sbdata.cli import main
-from sbdata.study.report import report
+from sbdata.study.report import _line_styles, report
 from sbdata.study.runner import claim, run_study
 from sbdata.study.spec import StudySpecError, read_spec
 
@@ -477,3 +477,14 @@ def test_a_sampled_permutation_p_is_never_zero_and_is_seeded():
     a, b = np.arange(11.0) + 100.0, np.arange(11.0)  # C(22, 11) = 705,432 splits: sampled
     p = _permutation_p(a, b)
     assert p == pytest.approx(1.0 / (PERMUTATIONS_MAX + 1)) and p == _permutation_p(a, b)
+
+
+def test_curves_of_a_dozen_entries_stay_apart():
+    """Figures colour a curve by its method and dash it by its buffer or dataset: twelve offline entries
+    (four methods on three datasets) get twelve distinct styles, where matplotlib's cycle repeats at ten."""
+    datasets = ("floor:1.0", "schedule:1.0", "schedule:0.5,random:0.5")
+    entries = [{"method": m, "mix": d} for m in ("bc", "cql", "iql", "td3bc") for d in datasets]
+    styles = _line_styles(entries)
+    assert len({(s["color"], s["linestyle"]) for s in styles}) == 12
+    assert {s["color"] for s, e in zip(styles, entries, strict=True) if e["method"] == "cql"} == {"C1"}
+    assert len({s["linestyle"] for s, e in zip(styles, entries, strict=True) if e["method"] == "bc"}) == 3

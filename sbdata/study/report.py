@@ -433,6 +433,18 @@ def schedule_fraction(mix: str | None) -> float | None:
     )
 
 
+def _line_styles(entries: list[dict]) -> list[dict]:
+    """Plot keywords per entry: a colour per method and a line style per buffer or dataset, so that a
+    dozen curves stay apart (matplotlib's colour cycle repeats after ten)."""
+    methods = list(dict.fromkeys(e["method"] for e in entries))
+    mixes = list(dict.fromkeys(e["mix"] or "" for e in entries))
+    dashes = ["-", "--", ":", "-."]
+    return [
+        {"color": f"C{methods.index(e['method']) % 10}", "linestyle": dashes[mixes.index(e["mix"] or "") % 4]}
+        for e in entries
+    ]
+
+
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
@@ -569,17 +581,18 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
         if online:  # cost above, entropy temperature below (where the records hold it), on one iteration axis
             with_temp = any(np.isfinite(temp).any() for _, (_, _, temp) in online)
             if with_temp:
-                fig, (ax, temp_ax) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True, height_ratios=[3, 2])
+                fig, (ax, temp_ax) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, height_ratios=[3, 2])
             else:
-                fig, ax = plt.subplots(figsize=(7, 4))
-            for e, (its, cost, temp) in online:
-                (line,) = ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip())
+                fig, ax = plt.subplots(figsize=(9, 4))
+            styles = _line_styles([e for e, _ in online])
+            for (e, (its, cost, temp)), style in zip(online, styles, strict=True):
+                ax.plot(its, cost, label=f"{e['method']} {e['mix'] or ''}".strip(), **style)
                 if with_temp and np.isfinite(temp).any():
-                    temp_ax.plot(its, temp, color=line.get_color())
+                    temp_ax.plot(its, temp, **style)
             _reference_lines(ax, floor, sched)
             ax.set_ylabel("evaluation cost ($)")
             ax.set_title(f"{scenario}: SAC learning curves (mean over the seeds still running)")
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1))
             if with_temp:
                 temp_ax.set_yscale("log")
                 temp_ax.set_ylabel("entropy temperature")
@@ -588,16 +601,16 @@ def figures(entries: list[dict], records: list[dict], gaps: dict[str, list[dict]
 
         offline = [e for e in es if e.get("algorithm") in ALGORITHMS]
         if offline:
-            fig, ax = plt.subplots(figsize=(7, 4))
-            for e in offline:
+            fig, ax = plt.subplots(figsize=(9, 4))
+            for e, style in zip(offline, _line_styles(offline), strict=True):
                 its, cost, _ = _mean_curve(_curves(rs, e))
                 if its.size:
-                    ax.plot(its, cost, marker=".", label=f"{e['method']} {e['mix'] or ''}".strip())
+                    ax.plot(its, cost, marker=".", label=f"{e['method']} {e['mix'] or ''}".strip(), **style)
             _reference_lines(ax, floor, sched)
             ax.set_xlabel("gradient update")
             ax.set_ylabel("evaluation cost ($)")
             ax.set_title(f"{scenario}: offline learning curves (mean over the seeds still running)")
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1))
             paths.append(_save(fig, out / f"{tag}-offline-curves.png"))
     return paths
 
@@ -621,7 +634,7 @@ def _curves(records: list[dict], entry: dict) -> list[list[dict]]:
 def _reference_lines(ax, floor: float, schedule: float) -> None:
     """The floor and the schedule's cost (USD) as labelled horizontal lines."""
     ax.axhline(floor, color="k", ls="--", label=f"floor ${floor:.2f}")
-    ax.axhline(schedule, color="tab:orange", ls=":", label=f"schedule ${schedule:.2f}")
+    ax.axhline(schedule, color="0.5", ls="-.", lw=1, label=f"schedule ${schedule:.2f}")
 
 
 def _mean_curve(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
