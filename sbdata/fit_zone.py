@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from sbdata.jsonfiles import write_atomic
 from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
 from sbdata.sim.simulator import Building, reset, step
@@ -122,8 +123,9 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
         report["networks"][sc.name] = {"file": f"zone/{name}.npz", "nodes": params.n_nodes, "fitted_on": days[0][0]}
         model = ZoneModel.from_params(params, grid.floorplan)
         if fit_start:
-            np.savez_compressed(
-                out_dir / "reset" / f"{sc.reset_key()}.npz", nodes=model.field_to_nodes(fit_start[1])[0]
+            nodes = model.field_to_nodes(fit_start[1])[0]
+            write_atomic(
+                out_dir / "reset" / f"{sc.reset_key()}.npz", lambda f, nodes=nodes: np.savez_compressed(f, nodes=nodes)
             )
         zone_building = build_building(sc, fidelity="zone", zone_params=params)
         for i, (label, initial, traj) in enumerate(days):
@@ -223,7 +225,7 @@ def fitted_modes(grid: Building, scenario: Scenario, fields: np.ndarray, per_zon
     modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), per_zone)
     if saved is not None:
         saved.parent.mkdir(parents=True, exist_ok=True)
-        sp.save_npz(saved, modes)
+        write_atomic(saved, lambda f: sp.save_npz(f, modes))
     return modes
 
 
@@ -286,7 +288,8 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     (out_dir / "reset").mkdir(parents=True, exist_ok=True)
     params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (below)
     model = ZoneModel.from_params(params, grid.floorplan)
-    np.savez_compressed(out_dir / "reset" / f"{scenario.reset_key()}.npz", nodes=model.field_to_nodes(fields))
+    nodes = model.field_to_nodes(fields)
+    write_atomic(out_dir / "reset" / f"{scenario.reset_key()}.npz", lambda f: np.savez_compressed(f, nodes=nodes))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
               "modes_per_zone": modes_per_zone, "excitation": excitation,

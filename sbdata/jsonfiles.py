@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import os
 import uuid
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 
 class CorruptFileError(ValueError):
@@ -39,15 +41,22 @@ def read_jsonl(path: str | Path, what: str) -> list:
     return out
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write `text` to `path` through a temporary file in the same folder and a rename."""
+def write_atomic(path: str | Path, write: Callable[[BinaryIO], object]) -> None:
+    """Call `write` on a temporary file in `path`'s folder, then rename it to `path`: an interrupted or
+    failed write leaves `path` as it was (e.g. `write_atomic(p, lambda f: np.savez(f, x=x))`)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     try:
-        tmp.write_text(text)
+        with open(tmp, "wb") as f:
+            write(f)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write `text` to `path` through a temporary file in the same folder and a rename."""
+    write_atomic(path, lambda f: f.write(text.encode()))
 
 
 def write_json(path: str | Path, value, sort_keys: bool = True) -> None:

@@ -529,3 +529,27 @@ def test_a_checkpoint_swap_cut_short_is_recovered(tiny_datasets, tmp_path):
     assert summary["iterations"] == 2 and (tmp_path / "a" / "checkpoint").exists()
     metrics = [json.loads(x) for x in (tmp_path / "a" / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in metrics] == [0, 1, 2], "resumed from the recovered checkpoint, not from 0"
+
+
+def test_an_interrupted_array_write_leaves_the_old_file(tmp_path):
+    """write_atomic (networks, reset states, recorded grid days, modes) keeps the old file whole and
+    leaves no temporary file when the write fails, and a recorded day cached after it reads back."""
+    from sbdata.jsonfiles import write_atomic
+    from sbdata.sim.zone_fit import Trajectory
+
+    path = tmp_path / "day.npz"
+    np.savez(path, x=np.arange(3))
+
+    def broken(f):
+        np.savez(f, x=np.arange(5))
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_atomic(path, broken)
+    with np.load(path) as d:
+        assert d["x"].tolist() == [0, 1, 2]
+    assert [p.name for p in tmp_path.iterdir()] == ["day.npz"]
+    fields = {f: np.zeros((2, 3)) for f in Trajectory.fields()}
+    made = Trajectory.cached(tmp_path / "new.npz", lambda: Trajectory(**fields))
+    again = Trajectory.cached(tmp_path / "new.npz", lambda: pytest.fail("the cached day was recorded again"))
+    assert all(np.array_equal(getattr(made, f), getattr(again, f)) for f in Trajectory.fields())

@@ -33,6 +33,7 @@ import scipy.sparse as sp
 from scipy.optimize import nnls
 from tqdm import tqdm
 
+from sbdata.jsonfiles import write_atomic
 from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.zone_model import (
     AIR_LAYERS,
@@ -82,7 +83,7 @@ class Trajectory:
         traj = make()
         if path is not None:
             path.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(path, **{f: getattr(traj, f) for f in Trajectory.fields()})
+            write_atomic(path, lambda file: np.savez(file, **{f: getattr(traj, f) for f in Trajectory.fields()}))
         return traj
 
 

@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from numba import prange
 from scipy import ndimage
 
+from sbdata.jsonfiles import write_atomic
 from sbdata.sim.floorplan import FloorPlan
 from sbdata.sim.jit import batch_kernel, inline_kernel
 
@@ -78,8 +79,7 @@ class ZoneParams:
     def save(self, path: str | Path, modes_matrix: bool = True) -> None:
         """Write the network; modes_matrix=False leaves out the modes' cell weights (a shipped network's
         resets are stored states, so it steps without them; 15 MB for SB1 at 2 modes a zone)."""
-        np.savez_compressed(
-            path,
+        arrays = dict(
             node_zone=self.node_zone,
             node_layer=self.node_layer,
             node_weight=self.node_weight,
@@ -108,6 +108,7 @@ class ZoneParams:
                 }
             ),
         )
+        write_atomic(path, lambda f: np.savez_compressed(f, **arrays))
 
     @classmethod
     def load(cls, path: str | Path) -> ZoneParams:
