@@ -12,14 +12,13 @@ held-out check): zone-temperature RMSE, daily cost and CO2. Writes one network p
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
-from sbdata.jsonfiles import write_atomic
+from sbdata.jsonfiles import write_atomic, write_json
 from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
 from sbdata.sim.simulator import Building, reset, step
@@ -148,8 +147,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
     report["wall_time_s"] = time.perf_counter() - clock
     kinds = {s.reset for s in scenarios if s.calibrated}
     suffix = "" if kinds <= {"conditioned"} else "-" + "-".join(sorted(kinds))
-    path = out_dir / "zone" / f"{scenarios[0].plan_key()}{suffix}-report.json"
-    path.write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out_dir / "zone" / f"{scenarios[0].plan_key()}{suffix}-report.json", report, sort_keys=False)
     return report
 
 
@@ -305,8 +303,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
                           model, week.n_steps)  # fmt: skip
         report["week"] = {"scenario": week.name, "start": start, "rows": rows}
     report["wall_time_s"] = time.perf_counter() - clock
-    path = out_dir / "zone" / f"{name}-report.json"
-    path.write_text(json.dumps(report, indent=2) + "\n")
+    write_json(out_dir / "zone" / f"{name}-report.json", report, sort_keys=False)
     return report
 
 

@@ -13,6 +13,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
+from sbdata.jsonfiles import write_atomic
 from sbdata.sim.floorplan import FloorPlan
 
 EXTERIOR_RGBA = (0.88, 0.88, 0.88, 1.0)  # light grey
@@ -104,7 +105,7 @@ def render_grid(floorplan: FloorPlan, temp_k: np.ndarray, path: str | Path, titl
     bar.set_label("°C")
     # At least ~1.5 pixels per cell so one-cell walls stay visible on large plans.
     dpi = max(120, int(np.ceil(1.5 * max(w, h) / long_in)))
-    fig.savefig(path, dpi=dpi, format="png")
+    write_atomic(path, lambda f: fig.savefig(f, dpi=dpi, format="png"))
     return path
 
 

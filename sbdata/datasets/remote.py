@@ -30,7 +30,7 @@ from pathlib import Path, PurePosixPath
 from sbdata.datasets.generate import dataset_dir, install_dir, minari_root, staging_dir
 from sbdata.datasets.locks import compare, file_digests, read_lock
 from sbdata.datasets.recipes import DatasetError, get_recipe, parse_id
-from sbdata.jsonfiles import directory_problem
+from sbdata.jsonfiles import directory_problem, write_json
 
 INDEX_NAME = "index.json"
 TIMEOUT_S = 60.0
@@ -74,7 +74,7 @@ def pack(dataset_id: str, out_dir: str | Path) -> dict:
     index_path = out_dir / INDEX_NAME
     index = json.loads(index_path.read_text()) if index_path.exists() else {"format": 1, "datasets": {}}
     index["datasets"][dataset_id] = entry
-    index_path.write_text(json.dumps(index, indent=2, sort_keys=True) + "\n")
+    write_json(index_path, index)
     return {"id": dataset_id, "archive": str(archive), **entry}
 
 

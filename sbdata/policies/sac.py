@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sbdata.jsonfiles import write_json
 from sbdata.policies.rules import Policy
 from sbdata.shipped import shipped
 
@@ -135,5 +136,5 @@ def publish(run_dir: str | Path, name: str) -> Path:
         "schedule_usd": summary["schedule_usd"],
     }
     card_path = folder / "card.json"
-    card_path.write_text(json.dumps(card, indent=2, sort_keys=True) + "\n")
+    write_json(card_path, card)
     return card_path

@@ -17,7 +17,7 @@ import numpy as np
 from scipy import stats
 
 from sbdata.intervals import interval
-from sbdata.jsonfiles import directory_problem, read_json, write_json, write_text_atomic
+from sbdata.jsonfiles import directory_problem, read_json, write_atomic, write_json, write_text_atomic
 from sbdata.references import normalised_score
 from sbdata.shipped import shipped
 from sbdata.train.offline import ALGORITHMS
@@ -449,7 +449,7 @@ def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_atomic(path, lambda f: fig.savefig(f, dpi=120, format="png"))
     plt.close(fig)
     return path
 

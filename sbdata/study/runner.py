@@ -33,7 +33,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 import sbdata
-from sbdata.jsonfiles import directory_problem, read_json, read_jsonl, write_json
+from sbdata.jsonfiles import directory_problem, read_json, read_jsonl, write_atomic, write_json
 from sbdata.study.spec import RunSpec, StudySpec, StudySpecError, read_spec
 
 TIME_PARTS = ("collect_s", "update_s", "eval_s")  # an iteration's own seconds in metrics.jsonl
@@ -261,7 +261,8 @@ def prepare(
     warm_up(spec, progress=progress)
     if old is None or amended:
         (out / "records").mkdir(parents=True, exist_ok=True)
-        (out / "spec.toml").write_bytes(Path(spec_path).read_bytes())
+        spec_bytes = Path(spec_path).read_bytes()
+        write_atomic(out / "spec.toml", lambda f: f.write(spec_bytes))
     if old is None or amended or "environments" not in old:  # an older directory, checked above, gains them
         history = [*old.get("amended_from", []), old["spec_sha256"]] if amended else []
         write_json(
