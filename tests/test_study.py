@@ -202,7 +202,7 @@ def test_study_runs_resumes_refuses_and_reports(tiny_datasets, tmp_path):
     spec = write(tmp_path, TINY_SPEC)
     out = tmp_path / "results"
     result = run_study(spec, out, workers=2, progress=False)
-    assert result == {"runs": 6, "skipped": 0, "done": 6, "busy": [], "failed": {}}
+    assert result == {"runs": 6, "skipped": 0, "done": 6, "busy": [], "finished_elsewhere": [], "failed": {}}
     records = sorted((out / "records").glob("*.json"))
     assert len(records) == 6
     # Compute across resumes: the run's iterations' own times, whatever process ran them.
@@ -314,7 +314,7 @@ def test_methods_pick_runs_and_a_run_another_runner_claims_is_left_to_it(tiny_da
     with claim(out / "runs" / f"{bc[0]}.claim") as mine:  # as if another runner trained it now
         assert mine
         result = run_study(spec, out, workers=2, methods=["bc"], progress=False)
-    assert result == {"runs": 2, "skipped": 0, "done": 1, "busy": [bc[0]], "failed": {}}
+    assert result == {"runs": 2, "skipped": 0, "done": 1, "busy": [bc[0]], "finished_elsewhere": [], "failed": {}}
     assert {p.stem for p in (out / "records").glob("*.json")} == {bc[1]}, "only bc ran, and not the claimed run"
     assert not (out / "runs" / bc[0]).exists()
     assert run_study(spec, out, workers=1, methods=["bc"], progress=False)["done"] == 1  # its claim is free now
@@ -488,3 +488,26 @@ def test_curves_of_a_dozen_entries_stay_apart():
     assert len({(s["color"], s["linestyle"]) for s in styles}) == 12
     assert {s["color"] for s, e in zip(styles, entries, strict=True) if e["method"] == "cql"} == {"C1"}
     assert len({s["linestyle"] for s, e in zip(styles, entries, strict=True) if e["method"] == "bc"}) == 3
+
+
+def test_a_claimed_run_the_other_runner_finished_is_not_called_busy(tiny_datasets, tmp_path, monkeypatch, capsys):
+    """Two runners share a directory: a run this one found claimed, and whose record the other runner has
+    written by the time this one ends, is reported as finished elsewhere, not as left to a claim."""
+    from sbdata.study import runner
+
+    spec, out = write(tmp_path, TINY_SPEC), tmp_path / "results"
+    bc = [r.run_id for r in read_spec(spec).runs() if r.method == "bc"]
+    execute = runner._execute
+
+    def other_runner_finishes(todo, out_dir, *args):
+        for run, result in execute(todo, out_dir, *args):
+            if result["status"] == "busy":
+                (out_dir / "records" / f"{run.run_id}.json").write_text("{}\n")  # its record lands meanwhile
+            yield run, result
+
+    monkeypatch.setattr(runner, "_execute", other_runner_finishes)
+    with claim(out / "runs" / f"{bc[0]}.claim"):
+        assert main(["study", "run", str(spec), "--out", str(out), "--methods", "bc", "--workers", "1", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert '"finished_elsewhere": [\n    "' + bc[0] in printed and '"busy": []' in printed
+    assert f"finished by another runner sharing {out}: {bc[0]}" in printed and "left to the runner" not in printed

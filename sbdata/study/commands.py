@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(result, indent=2))
         for run_id in result["busy"]:
             print(f"run {run_id} was left to the runner that holds its claim ({out / 'runs' / (run_id + '.claim')})")
+        if result["finished_elsewhere"]:
+            print(f"finished by another runner sharing {out}: {', '.join(result['finished_elsewhere'])}")
         for run_id, error in result["failed"].items():
             print(f"run {run_id} failed twice: {error} (traceback in {out / 'records' / (run_id + '.failed.json')})")
         if args.report:

@@ -335,8 +335,9 @@ def run_study(
     amend: bool = False,
     scenarios: list[str] | None = None,
 ) -> dict:
-    """Run every unfinished run of the spec (of `methods` and in `scenarios` only, when given); returns counts of done,
-    skipped and busy runs, and the failed ones with their reasons. `amend`: see `prepare`."""
+    """Run every unfinished run of the spec (of `methods` and in `scenarios` only, when given); returns counts of done
+    and skipped runs, the runs another runner holds (`busy`) or has finished since (`finished_elsewhere`), and the
+    failed ones with their reasons. `amend`: see `prepare`."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
     if backend not in ("local", "ray"):
@@ -392,11 +393,13 @@ def run_study(
         ) from None
     finally:
         bar.close()
+    elsewhere = sorted(run_id for run_id in busy if (out / "records" / f"{run_id}.json").exists())
     return {
         "runs": len(runs),
         "skipped": len(runs) - len(pending),
         "done": len(pending) - len(failed) - len(busy),
-        "busy": sorted(busy),
+        "busy": sorted(set(busy) - set(elsewhere)),  # still held by another runner, without a record
+        "finished_elsewhere": elsewhere,  # held by another runner when this one came to it, finished since
         "failed": {run_id: failed[run_id]["error"] for run_id in sorted(failed)},
     }
 
