@@ -13,6 +13,7 @@ held-out check): zone-temperature RMSE, daily cost and CO2. Writes one network p
 from __future__ import annotations
 
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -123,9 +124,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
         model = ZoneModel.from_params(params, grid.floorplan)
         if fit_start:
             nodes = model.field_to_nodes(fit_start[1])[0]
-            write_atomic(
-                out_dir / "reset" / f"{sc.reset_key()}.npz", lambda f, nodes=nodes: np.savez_compressed(f, nodes=nodes)
-            )
+            write_atomic(out_dir / "reset" / f"{sc.reset_key()}.npz", partial(np.savez_compressed, nodes=nodes))
         zone_building = build_building(sc, fidelity="zone", zone_params=params)
         for i, (label, initial, traj) in enumerate(days):
             init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
@@ -287,7 +286,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (below)
     model = ZoneModel.from_params(params, grid.floorplan)
     nodes = model.field_to_nodes(fields)
-    write_atomic(out_dir / "reset" / f"{scenario.reset_key()}.npz", lambda f: np.savez_compressed(f, nodes=nodes))
+    write_atomic(out_dir / "reset" / f"{scenario.reset_key()}.npz", partial(np.savez_compressed, nodes=nodes))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
               "modes_per_zone": modes_per_zone, "excitation": excitation,
