@@ -206,11 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     fz.add_argument(
         "--modes",
         type=non_negative_int,
-        default=0,
         metavar="N",
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
-        "a second grid run of every fitting date; the network ships without the modes' cell weights, which stay in "
-        "--work)",
+        "a second grid run of every fitting date; the network is written as the scenario's with zone_modes N, "
+        "without the modes' cell weights, which stay in --work). Default: the scenario's zone_modes, 0",
     )
     fz.add_argument(
         "--excitation",
@@ -404,6 +403,13 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="the calibrated reset field: two weeks of the building's own operation (default), or sbdata 0.1's "
         "conditioned spin-up (which matches the paper's floor but stores implausible heat)",
     )
+    parser.add_argument(
+        "--zone-modes",
+        type=non_negative_int,
+        metavar="N",
+        help="zone fidelity: the network whose state carries N modes a zone (default: the scenario's, 0; the "
+        "day-sampling scenarios and their weeks ship a 2-mode network too: docs/validation.md)",
+    )
 
 
 def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
@@ -414,7 +420,7 @@ def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
     flags = ["--scenario", args.scenario]
     for flag, value in (("--fidelity", None if args.fidelity == "zone" or not fidelity else args.fidelity),
                         ("--physics", args.physics), ("--plan-scale", args.plan_scale), ("--weather", args.weather),
-                        ("--reset", args.reset)):  # fmt: skip
+                        ("--reset", args.reset), ("--zone-modes", args.zone_modes)):  # fmt: skip
         if value is not None:
             flags += [flag, repr(value) if isinstance(value, float) else str(value)]
     if args.uncalibrated:
@@ -433,6 +439,7 @@ def env_config(args: argparse.Namespace):
         reset=args.reset,
         plan_scale=args.plan_scale,
         weather_csv=args.weather,
+        zone_modes=args.zone_modes,
     )
 
 
@@ -507,6 +514,8 @@ def fit_zone(args: argparse.Namespace) -> int:
     changes = {"calibrated": not args.uncalibrated}
     if args.plan_scale is not None:
         changes["plan_scale"] = args.plan_scale
+    if args.modes is not None:
+        changes["zone_modes"] = args.modes
     scenarios = [get_scenario(name, **changes) for name in args.scenarios]
     out = Path(args.out) if args.out else cache_dir()
     sampled = [s for s in scenarios if s.sample_days]
@@ -519,12 +528,11 @@ def fit_zone(args: argparse.Namespace) -> int:
         for sc in sampled:
             weeks = [w for w in SCENARIOS.values() if w.zone_network == sc.name]
             work = Path(args.work) if args.work else None
-            report = run_fit_days(
-                sc, weeks[0] if weeks else None, out, work, modes_per_zone=args.modes, excitation=args.excitation
-            )
+            week = weeks[0].replace(zone_modes=sc.zone_modes) if weeks else None
+            report = run_fit_days(sc, week, out, work, excitation=args.excitation)
             print(json.dumps({k: v for k, v in report.items() if k != "days"}, indent=2))
         return 0
-    if args.modes or args.excitation:
+    if any(s.zone_modes for s in scenarios) or args.excitation:
         raise ValueError("--modes and --excitation fit day-sampling scenarios (sb1-*-days) only")
     report = run_fit(scenarios, out, Path(args.work) if args.work else None, progress=True)
     print(json.dumps(report, indent=2))

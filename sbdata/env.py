@@ -84,7 +84,8 @@ class EnvConfig:
     YYYYMMDD-HHMM UTC, TempF) in place of the scenario's weather; a calibrated scenario spins its reset
     field up on the grid under that weather at the first reset (minutes at full size, then cached).
     water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
-    setpoint to the outdoor temperature, flagged in info["water_clipped"]).
+    setpoint to the outdoor temperature, flagged in info["water_clipped"]). zone_modes: at zone fidelity,
+    the network whose state carries that many modes a zone (`Scenario.zone_modes`; docs/validation.md).
     """
 
     scenario: str = "sb1-summer"
@@ -102,6 +103,7 @@ class EnvConfig:
     reward_weights_unoccupied: tuple[float, float, float] | None = None
     reward_max_electricity_w: float | None = None
     weather_csv: str | None = None
+    zone_modes: int | None = None
     env_discount: float = ENV_DISCOUNT
     water_below_outside: str = "raise"
     occupancy_normalization: float = 125.0
@@ -120,6 +122,7 @@ class EnvConfig:
             ("air_bounds_k", "air_bounds_k"),
             ("reward_max_electricity_w", "reward_max_electricity_w"),
             ("weather_csv", "weather_csv"),
+            ("zone_modes", "zone_modes"),
         ):
             value = getattr(self, key)
             if value is not None:

@@ -124,7 +124,7 @@ def run_fit(scenarios: list[Scenario], out_dir: Path, work_dir: Path | None = No
         model = ZoneModel.from_params(params, grid.floorplan)
         if fit_start:
             nodes = model.field_to_nodes(fit_start[1])[0]
-            write_atomic(out_dir / "reset" / f"{sc.reset_key()}.npz", partial(np.savez_compressed, nodes=nodes))
+            write_atomic(out_dir / "reset" / f"{sc.reset_states_name()}.npz", partial(np.savez_compressed, nodes=nodes))
         zone_building = build_building(sc, fidelity="zone", zone_params=params)
         for i, (label, initial, traj) in enumerate(days):
             init = model.field_to_nodes(initial)[0] if isinstance(initial, np.ndarray) else initial
@@ -249,11 +249,11 @@ def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarr
 
 
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
-                 progress: bool = True, modes_per_zone: int = 0, excitation: bool = False) -> dict:  # fmt: skip
+                 progress: bool = True, excitation: bool = False) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
     the grid on every held-out date and, with `week`, on the whole week after them (held out).
 
-    modes_per_zone > 0: the state carries that many modes a zone (`fitted_modes`), which takes a second
+    scenario.zone_modes > 0: the state carries that many modes a zone (`fitted_modes`), which takes a second
     grid run of every fitting date, for the snapshots; the network is written without the modes' cell
     weights (its reset states are stored with it; the weights stay in work_dir). excitation: every fitting
     date is recorded once more under the `excitation_policies` and fitted with the rest (the checks use the
@@ -271,7 +271,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
                              progress=progress, **kw)  # fmt: skip
 
     meta = {"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"}
-    modes = None
+    modes_per_zone, modes = scenario.zone_modes, None
     if modes_per_zone:
         modes = fitted_modes(grid, scenario, fields, modes_per_zone, work_dir, progress)
         meta["modes_per_zone"] = modes_per_zone
@@ -286,7 +286,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (below)
     model = ZoneModel.from_params(params, grid.floorplan)
     nodes = model.field_to_nodes(fields)
-    write_atomic(out_dir / "reset" / f"{scenario.reset_key()}.npz", partial(np.savez_compressed, nodes=nodes))
+    write_atomic(out_dir / "reset" / f"{scenario.reset_states_name()}.npz", partial(np.savez_compressed, nodes=nodes))
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
               "modes_per_zone": modes_per_zone, "excitation": excitation,

@@ -56,6 +56,7 @@ class Scenario:
     sample_days: int = 0  # > 0: each episode starts on one of the run's first `sample_days` days
     held_out_every: int = 4  # of the sampled days, every n-th (the n-th, 2n-th, ...) is held out
     zone_network: str | None = None  # run the zone network fitted for this scenario (one of the same run)
+    zone_modes: int = 0  # modes a zone the zone network's state carries (`sbdata fit-zone --modes`); 0: node means only
     physics: str = "sbsim"
     plan_seed: int = 0
     plan_scale: float = 1.0
@@ -167,9 +168,19 @@ class Scenario:
         return f"operational-{hashlib.sha256(text.encode()).hexdigest()[:12]}"
 
     def network_name(self) -> str:
-        """File stem of the scenario's zone network: plan and physics, scenario, and (operational) reset kind."""
+        """File stem of the scenario's zone network: plan and physics, scenario, (operational) reset kind and
+        modes a zone."""
         stem = f"{self.plan_key()}-{self.zone_network or self.name}"
-        return stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
+        stem = stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
+        return stem + self._modes_suffix()
+
+    def reset_states_name(self) -> str:
+        """File stem of the reset field as the zone network's states (`reset/<stem>.npz`): the reset key, and
+        the modes a zone (a network with modes has its own states of the same field)."""
+        return self.reset_key() + self._modes_suffix()
+
+    def _modes_suffix(self) -> str:
+        return f"-modes{self.zone_modes}" if self.zone_modes else ""
 
 
 # The reward's electricity cap in every scenario but sb1-summer. Running itself, the building draws up to
@@ -265,6 +276,8 @@ def get_scenario(name: str | Scenario, **changes) -> Scenario:
         raise ScenarioError(f"unknown reset field {sc.reset!r}: allowed are {', '.join(RESET_KINDS)}")
     if sc.weather_model not in ("sinusoid", "daily"):
         raise ScenarioError(f"unknown weather model {sc.weather_model!r}: allowed are sinusoid and daily")
+    if isinstance(sc.zone_modes, bool) or not isinstance(sc.zone_modes, int) or sc.zone_modes < 0:
+        raise ScenarioError(f"zone_modes must be a whole number >= 0, got {sc.zone_modes!r}")
     if sc.run_start is not None:
         _check_run(sc)
     return sc
@@ -364,7 +377,7 @@ def _stored_nodes(scenario: Scenario, n_nodes: int) -> np.ndarray | None:
     coefficients), from the cache or the package's data (None: neither has the file)."""
     found = []
     for base in (cache_dir() / "reset", DATA_DIR / "reset"):
-        path = base / f"{scenario.reset_key()}.npz"
+        path = base / f"{scenario.reset_states_name()}.npz"
         if path.exists():
             with np.load(path) as d:
                 nodes = d["nodes"]

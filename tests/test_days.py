@@ -183,27 +183,30 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     from sbdata.scenarios import build
     from sbdata.sim.zone_model import MODE_LAYER, ZoneParams
 
-    report = run_fit_days(tiny_days, None, tmp_path, work_dir=tmp_path / "work", progress=False, modes_per_zone=1)
+    one = tiny_days.replace(zone_modes=1)  # `--modes 1`: the network and its states carry the modes in their names
+    assert one.network_name() == tiny_days.network_name() + "-modes1"
+    assert one.reset_states_name() == tiny_days.reset_key() + "-modes1" == one.reset_key() + "-modes1"
+    report = run_fit_days(one, None, tmp_path, work_dir=tmp_path / "work", progress=False)
     params = ZoneParams.load(tmp_path / report["network"])
     n_zones = params.bq.shape[1]
     assert params.n_modes == n_zones and (params.node_layer == MODE_LAYER).sum() == n_zones
     assert report["modes_per_zone"] == 1 and report["nodes"] == params.n_nodes
     assert report["zones_without_modes"] == params.meta["zones_without_modes"]
     assert np.abs(np.linalg.eigvals(params.a.toarray())).max() <= 1.0 + 1e-9
-    with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+    with np.load(tmp_path / "reset" / f"{one.reset_states_name()}.npz") as d:
         assert d["nodes"].shape == (3, params.n_nodes)
-    assert sorted(p.name for p in (tmp_path / "work").glob("modes-*.npz")) == [f"modes-{tiny_days.reset_key()}-1.npz"]
-    zone = build(tiny_days, fidelity="zone", zone_params=params)
+    assert sorted(p.name for p in (tmp_path / "work").glob("modes-*.npz")) == [f"modes-{one.reset_key()}-1.npz"]
+    zone = build(one, fidelity="zone", zone_params=params)
     assert zone.thermal.params.n_modes == n_zones
     assert all(np.isfinite(d["zone_temp_rmse_k"]) for d in report["days"])
     # The network is written without the modes' cell weights (they stay in the work folder): it steps its
     # stored reset states as they are, and refuses, naming the fix, to project a grid field.
     assert params.modes is None
-    saved = sp.load_npz(tmp_path / "work" / f"modes-{tiny_days.reset_key()}-1.npz")
+    saved = sp.load_npz(tmp_path / "work" / f"modes-{one.reset_key()}-1.npz")
     assert saved.shape[0] == n_zones
-    with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+    with np.load(tmp_path / "reset" / f"{one.reset_states_name()}.npz") as d:
         state = zone.thermal.initial(d["nodes"][0], 1)
-    with_weights = build(tiny_days, fidelity="zone", zone_params=dataclasses.replace(params, modes=saved))
+    with_weights = build(one, fidelity="zone", zone_params=dataclasses.replace(params, modes=saved))
     q, out_k = np.full((1, n_zones), 500.0), np.full(1, 280.0)
     np.testing.assert_array_equal(
         zone.thermal.advance(state, q, out_k)[0], with_weights.thermal.advance(state, q, out_k)[0]
@@ -213,29 +216,29 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     # Reset states stored for another network (a stale cache) are refused by name, not stepped.
     from sbdata.scenarios import cache_dir, day_reset_fields
 
-    cached = cache_dir() / "reset" / f"{tiny_days.reset_key()}.npz"
+    cached = cache_dir() / "reset" / f"{one.reset_states_name()}.npz"
     np.savez_compressed(cached, nodes=np.full((3, params.n_nodes - n_zones), 290.0))
     try:
         with pytest.raises(ScenarioError, match=f"do not fit its zone network of {params.n_nodes}.*fit-zone"):
-            day_reset_fields(tiny_days, zone)
-        with np.load(tmp_path / "reset" / f"{tiny_days.reset_key()}.npz") as d:
+            day_reset_fields(one, zone)
+        with np.load(tmp_path / "reset" / f"{one.reset_states_name()}.npz") as d:
             np.savez_compressed(cached, nodes=d["nodes"])
-        assert day_reset_fields(tiny_days, zone).shape == (3, params.n_nodes)
+        assert day_reset_fields(one, zone).shape == (3, params.n_nodes)
         # Installed (network and states in the cache), a user's env resets and steps on its held-out date.
         from sbdata.env import SB1Env
 
-        network = cache_dir() / "zone" / f"{tiny_days.network_name()}.npz"
+        network = cache_dir() / "zone" / f"{one.network_name()}.npz"
         network.parent.mkdir(exist_ok=True)
         network.write_bytes((tmp_path / report["network"]).read_bytes())
-        env = SB1Env(scenario=tiny_days, fidelity="zone")
-        obs, _ = env.reset(seed=0, options={"date": tiny_days.held_out_dates()[0]})
+        env = SB1Env(scenario=one, fidelity="zone")
+        obs, _ = env.reset(seed=0, options={"date": one.held_out_dates()[0]})
         assert env.core.state.temp.shape == (1, params.n_nodes)
         for _ in range(3):
             obs, reward, *_ = env.step(np.zeros(2, np.float32))
         assert np.isfinite(obs).all() and np.isfinite(reward)
     finally:
         cached.unlink()
-        (cache_dir() / "zone" / f"{tiny_days.network_name()}.npz").unlink(missing_ok=True)
+        (cache_dir() / "zone" / f"{one.network_name()}.npz").unlink(missing_ok=True)
 
 
 def test_fit_across_days_with_excitation_fits_on_the_identification_days_too(tiny_days, tmp_path):
@@ -259,8 +262,8 @@ def test_more_modes_than_the_snapshots_allow_are_refused_before_any_grid_run(tin
     from sbdata.fit_zone import run_fit_days
 
     with pytest.raises(ValueError, match="modes a zone: the .* snapshots and the smallest zone's"):
-        run_fit_days(tiny_days, None, tmp_path / "out", work_dir=tmp_path / "work", progress=False,
-                     modes_per_zone=10_000)  # fmt: skip
+        run_fit_days(tiny_days.replace(zone_modes=10_000), None, tmp_path / "out", work_dir=tmp_path / "work",
+                     progress=False)  # fmt: skip
     assert not (tmp_path / "out").exists() and not (tmp_path / "work").exists()
 
 
@@ -273,3 +276,28 @@ def test_fit_zone_modes_and_excitation_are_refused_for_a_one_day_scenario(flag, 
     assert exit_.value.code == 2
     assert "--modes and --excitation fit day-sampling scenarios" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("modes", [0, 2])
+@pytest.mark.parametrize("climate", ["winter", "summer", "shoulder"])
+def test_a_shipped_days_network_reruns_its_fit_report(climate, modes):
+    """The env (`zone_modes=N`) runs the shipped network from its shipped reset states: its schedule day on a
+    held-out date costs what `sbdata fit-zone` reported for that network, to the cent."""
+    import json
+
+    from sbdata.env import make_config
+    from sbdata.evaluate import run_episodes
+    from sbdata.references import rule_policy
+    from sbdata.scenarios import DATA_DIR
+
+    sc = get_scenario(f"sb1-{climate}-days", zone_modes=modes)
+    report_path = DATA_DIR / "zone" / f"{sc.network_name()}-report.json"
+    if not report_path.exists():
+        pytest.skip(f"no {modes}-mode network shipped for {sc.name}")
+    report = json.loads(report_path.read_text())
+    assert report["network"] == f"zone/{sc.network_name()}.npz" and report.get("modes_per_zone", 0) == modes
+    date = sc.held_out_dates()[0]
+    row = next(d for d in report["days"] if d["date"] == date and d["policy"] == "schedule")
+    config = make_config(scenario=sc.name, zone_modes=modes)
+    day = run_episodes(config, rule_policy("schedule", config), [0], [date])[0]
+    assert day.total_cost_usd == pytest.approx(row["zone_cost_usd"], abs=0.005)

@@ -44,6 +44,7 @@ ENV_KEYS = {
     "days",
     "calibrated",
     "reset",
+    "zone_modes",
     "plan_scale",
     "observation",
     "reward_weights",

@@ -24,6 +24,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["plan_scale"] = args.plan_scale
     if args.weather is not None:
         env["weather_csv"] = args.weather
+    if args.zone_modes is not None:
+        env["zone_modes"] = args.zone_modes
     if args.observation != "sbsim":
         env["observation"] = args.observation
     if args.reward_weights:
