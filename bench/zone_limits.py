@@ -3,6 +3,8 @@
     python bench/zone_limits.py --scenario sb1-winter-days --work /tmp/fitwork17
     python bench/zone_limits.py --scenario sb1-winter-days --date 2023-01-29 --work DIR
     python bench/zone_limits.py --scenario sb1-summer-days --work DIR --variants shipped,modes
+    python bench/zone_limits.py --scenario sb1-summer-days --work DIR --grid-only --shift=-0.03,-0.01,0.01 \
+        --shift-dates 2023-07-03
 
 For one day-sampling scenario, at full size:
 
@@ -10,9 +12,10 @@ For one day-sampling scenario, at full size:
    deterministic network is measured against);
 2. the state a node network leaves out: the grid run again from the date's start field with every node's
    cells set to the node's mean, against the grid from the field itself;
-3. the grid's sensitivity to its start: every held-out date run again from its start field warmed by
-   `--shift` K (0.02) everywhere, same shuffle seeds (how far a model that starts 0.02 K off must end up, once the
-   thermostats near their switching points decide differently);
+3. the grid's sensitivity to its start: every held-out date (or the `--shift-dates`) run again from its start
+   field warmed by `--shift` K (0.02; a comma list, e.g. `--shift=-0.01,0.01`) everywhere, same shuffle seeds
+   (how far a model that starts 0.02 K off must end up, once the thermostats near their switching points
+   decide differently);
 4. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
    the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
    (`centre_cells`), and a state with 2 or 4 modes per zone (`zone_fit.residual_modes`, from snapshots
@@ -68,8 +71,15 @@ def main() -> None:
         default=",".join(VARIANTS),
         help=f"networks of part 4, comma-separated among {', '.join(VARIANTS)} (default: all)",
     )
-    ap.add_argument("--shift", type=float, default=SHIFT_K, help="part 3: K added to every start field")
+    ap.add_argument(
+        "--shift",
+        type=lambda text: [float(v) for v in text.split(",")],
+        default=[SHIFT_K],
+        help="part 3: K added to every start field, comma-separated for several (a negative first: --shift=-0.01)",
+    )
+    ap.add_argument("--shift-dates", help="part 3: run dates, comma-separated (default: the held-out dates)")
     ap.add_argument("--networks-only", action="store_true", help="part 4 only (skip the grid's own checks)")
+    ap.add_argument("--grid-only", action="store_true", help="parts 1-3 only (the grid's own checks, no networks)")
     ap.add_argument("--no-week", action="store_true", help="part 4 on the held-out dates only, not the week")
     args = ap.parse_args()
     chosen = args.variants.split(",")
@@ -82,6 +92,9 @@ def main() -> None:
     date = args.date or held[-1]
     if date not in held:
         raise SystemExit(f"--date {date} is not a held-out date of {sc.name}: {', '.join(held)}")
+    shift_dates = args.shift_dates.split(",") if args.shift_dates else held
+    if unknown := [d for d in shift_dates if d not in dates]:
+        raise SystemExit(f"--shift-dates: {', '.join(unknown)} not in {sc.name}'s run {dates[0]}..{dates[-1]}")
     fit_dates = fitting_dates(sc)
 
     def recorded(d: str, centre_cells: int = 0, n_steps: int = STEPS_PER_DAY) -> Trajectory:
@@ -103,8 +116,12 @@ def main() -> None:
     field = fields[dates.index(date)]
     if not args.networks_only:
         grid_checks(sc, grid, field, date, ref, compare, result)
-        start_sensitivity(sc, grid, fields, dates, held, recorded, args.work, compare, result, args.shift)
-    networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, args.work, result, not args.no_week)
+        result["start_shift"] = [
+            start_sensitivity(sc, grid, fields, dates, shift_dates, recorded, args.work, compare, shift)
+            for shift in args.shift
+        ]
+    if not args.grid_only:
+        networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, args.work, result, not args.no_week)
     print(json.dumps(result, indent=2))
 
 
@@ -126,9 +143,9 @@ def grid_checks(sc, grid, field: np.ndarray, date: str, ref: Trajectory, compare
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
 
-def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, result: dict, shift: float) -> None:
-    """Part 3: every held-out date from its start field warmed by `shift` K, against the grid from the field."""
-    print(f"3. the grid from its start fields + {shift} K, same shuffle seeds, on the {len(held)} held-out dates:")
+def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, shift: float) -> dict:
+    """Part 3: every date of `held` from its start field warmed by `shift` K, against the grid from the field."""
+    print(f"3. the grid from its start fields {shift:+g} K, same shuffle seeds, on {len(held)} dates:")
     rows = []
     for d in held:
         saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-shift{shift}.npz"
@@ -138,12 +155,12 @@ def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, re
         )
         rows += [{"date": d, "policy": p, **r} for p, r in compare(d, shifted, recorded(d)).items()]
     rmse, cost = [r["rmse_k"] for r in rows], [abs(r["cost_rel_err"]) for r in rows]
-    result["start_shift"] = {"shift_k": shift, "rows": rows}
     print(
         f"  zone T RMSE mean {np.mean(rmse):.3f} K, worst {np.max(rmse):.3f} K; |cost| mean "
         f"{100 * np.mean(cost):.2f}%, worst {100 * np.max(cost):.2f}%; {sum(r > 0.05 for r in rmse)} of "
         f"{len(rows)} day-policies beyond 0.05 K"
     )
+    return {"shift_k": shift, "rows": rows}
 
 
 def replayed_rmse(model: ZoneModel, traj: Trajectory, initial: np.ndarray) -> np.ndarray:

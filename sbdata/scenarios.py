@@ -308,12 +308,14 @@ def cache_dir() -> Path:
 
 
 def zone_params_path(scenario: Scenario) -> Path | None:
-    """The zone network fitted for the scenario (`<plan_key>-<scenario>.npz`, else one for its whole plan).
+    """The zone network fitted for the scenario (`<plan_key>-<scenario>.npz`, else one for its whole plan;
+    with zone_modes, only the scenario's own).
 
     The cache (`sbdata fit-zone` output) comes before the networks shipped with the package.
     """
+    stems = (scenario.network_name(),) if scenario.zone_modes else (scenario.network_name(), scenario.plan_key())
     for base in (cache_dir() / "zone", DATA_DIR / "zone"):
-        for stem in (scenario.network_name(), scenario.plan_key()):
+        for stem in stems:
             path = base / f"{stem}.npz"
             if path.exists():
                 return path
@@ -338,11 +340,17 @@ def build(
     params = zone_params
     if fidelity == "zone" and params is None:
         path = zone_params_path(scenario)
+        if path is None and scenario.zone_modes and not (scenario.sample_days or scenario.zone_network):
+            raise ScenarioError(
+                f"no zone network with {scenario.zone_modes} modes a zone for {scenario.name}: networks with modes "
+                "are fitted for day-sampling scenarios (`sbdata fit-zone sb1-<climate>-days --modes N`) and their weeks"
+            )
         if path is None:
             raise ScenarioError(
                 f"no fitted zone network for plan {scenario.plan_key()!r}: fit one with `sbdata fit-zone "
-                f"{scenario.name}{'' if scenario.calibrated else ' --uncalibrated'}"
-                f"{'' if scenario.plan_scale == 1.0 else f' --plan-scale {scenario.plan_scale:g}'}` "
+                f"{scenario.zone_network or scenario.name}{'' if scenario.calibrated else ' --uncalibrated'}"
+                f"{'' if scenario.plan_scale == 1.0 else f' --plan-scale {scenario.plan_scale:g}'}"
+                f"{f' --modes {scenario.zone_modes}' if scenario.zone_modes else ''}` "
                 f"(it writes to {cache_dir() / 'zone'}), or use fidelity='grid'"
             )
         params = _load_zone_params(str(path))

@@ -276,6 +276,13 @@ def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
     monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))
     with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer --uncalibrated"):
         SB1Env(plan_scale=0.2, calibrated=False)
+    # A network with modes is the scenario's own: no plan-wide network stands in for it.
+    with pytest.raises(ScenarioError, match=r"no fitted zone network .* `sbdata fit-zone sb1-summer-days --modes 3`"):
+        SB1Env(scenario="sb1-summer-week", zone_modes=3)
+    with pytest.raises(ScenarioError, match="no zone network with 3 modes a zone for sb1-summer: networks with modes"):
+        SB1Env(scenario="sb1-summer", zone_modes=3)
+    with pytest.raises(ScenarioError, match="zone_modes must be a whole number >= 0, got -1"):
+        SB1Env(scenario="sb1-summer", zone_modes=-1)
 
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))

@@ -147,6 +147,17 @@ def test_hourly_policy_follows_the_local_hour():
     np.testing.assert_allclose(a[:, 1], -1.0)
 
 
+def test_zone_modes_reach_the_env_and_the_hints():
+    from sbdata.cli import build_parser, env_config, env_flags
+
+    args = build_parser().parse_args(["floor", "--scenario", "sb1-summer-days", "--zone-modes", "2"])
+    assert env_flags(args) == "--scenario sb1-summer-days --zone-modes 2"
+    sc = env_config(args).resolve()
+    assert sc.zone_modes == 2 and sc.network_name().endswith("-days-operational-modes2")
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["floor", "--zone-modes", "-1"])
+
+
 TINY_KW = {"plan_scale": 0.15, "calibrated": False}
 
 
