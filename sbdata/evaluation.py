@@ -29,7 +29,11 @@ from sbdata.shipped import shipped
 from sbdata.train.common import environment_digest
 
 HELD_OUT = 10
-ADDED_LATER = ("reward_max_electricity_w", "weather_csv")  # EnvConfig fields newer than the first evaluation records
+ADDED_LATER = (
+    "reward_max_electricity_w",
+    "weather_csv",
+    "zone_modes",
+)  # EnvConfig fields newer than the first evaluation records
 SCHEMA = shipped("eval") / "record.schema.json"
 
 

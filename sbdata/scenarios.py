@@ -250,6 +250,9 @@ SCENARIOS.update(_family("winter", (273.15, 283.15), "2023-01-02", 1, "winter"))
 SCENARIOS.update(_family("summer", (288.15, 293.15), "2023-07-03", 2, "summer"))
 SCENARIOS.update(_family("shoulder", (281.15, 289.15), "2023-04-03", 3, "spring"))
 RESET_KINDS = ("operational", "conditioned")
+# Scenario settings newer than the published records, each with the value that runs what ran before it
+# existed: digests leave a setting out at that value, so they stay what they were.
+SETTINGS_ADDED_LATER = {"zone_modes": 0}
 
 
 HELD_OUT_SEED_BASE = 50_000  # held-out occupancy seeds are 50,000 + i; dataset recipes may not use them

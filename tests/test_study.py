@@ -168,6 +168,19 @@ def test_a_shipped_spec_reruns_in_the_env_of_its_committed_results(name, real_ca
     assert checked >= 9
 
 
+@pytest.mark.parametrize("name", ["paper", "buffer-mix", "default", "converged"])
+def test_a_committed_study_directory_accepts_todays_environments(name):
+    """The environment digests a published study recorded are what this sbdata computes for its spec: a
+    setting added since, at the value that runs what ran before it (`SETTINGS_ADDED_LATER`), does not make
+    `sbdata study run` refuse the directory as made on other settings."""
+    from sbdata.study.runner import environments
+
+    marker = json.loads((EVAL / name / "study.json").read_text())
+    if "environments" not in marker:
+        pytest.skip(f"eval/{name} predates recorded environments (its references are checked instead)")
+    assert environments(read_spec(EVAL / f"{name}.toml")) == marker["environments"]
+
+
 def test_the_committed_leaderboards_validate():
     """Every published leaderboard (eval/<study>/leaderboard.json) follows the schema users validate it with."""
     schema = json.loads((EVAL / "leaderboard.schema.json").read_text())

@@ -52,15 +52,19 @@ def set_threads(n: int) -> None:
 
 def environment_digest(config: EnvConfig) -> str:
     """Names the environment a run trains in: every scenario setting after the config's overrides (the
-    reward's included, the description not; defaults too, so a changed default changes it) and the zone
-    network's bytes."""
+    reward's included, the description not; defaults too, so a changed default changes it, but not a setting
+    added later at the value that runs what ran before it: `SETTINGS_ADDED_LATER`) and the zone network's bytes."""
     import hashlib
     from dataclasses import asdict
 
-    from sbdata.scenarios import zone_params_path
+    from sbdata.scenarios import SETTINGS_ADDED_LATER, zone_params_path
 
     sc = config.resolve()
-    settings = {k: v for k, v in asdict(sc).items() if k != "description"}
+    settings = {
+        k: v
+        for k, v in asdict(sc).items()
+        if k != "description" and not (k in SETTINGS_ADDED_LATER and v == SETTINGS_ADDED_LATER[k])
+    }
     if sc.weather_csv is not None:  # a replay file by its bytes, not its path
         settings["weather_csv"] = sc.weather_key()
     params = zone_params_path(sc) if config.fidelity == "zone" else None
