@@ -7,7 +7,9 @@ network is fitted to its reset-field day (`sbdata.sim.zone_fit.fit`); then both 
 zone fidelity in closed loop with the same policies and compared with the grid (the 294 K day as a
 held-out check): zone-temperature RMSE, daily cost and CO2. Writes one network per scenario,
 `zone/<plan_key>-<scenario>.npz`, the report `zone/<plan_key>-report.json` and one
-`reset/<reset_key>.npz` per calibrated scenario (its reset field as node temperatures).
+`reset/<reset_key>.npz` per calibrated scenario (its reset field as node temperatures). A day-sampling
+scenario is fitted across many days (`run_fit_days`); with `zone_modes` N its network and reset states are
+named for it (`Scenario.network_name`, `reset_states_name`: `-modesN`).
 """
 
 from __future__ import annotations

@@ -396,9 +396,11 @@ def _stored_nodes(scenario: Scenario, n_nodes: int) -> np.ndarray | None:
                 return nodes
             found.append(f"{path} ({nodes.shape[-1]})")
     if found:
+        modes = f" --modes {scenario.zone_modes}" if scenario.zone_modes else ""
         raise ScenarioError(
             f"{scenario.name}: the stored reset states do not fit its zone network of {n_nodes} state values: "
-            f"{', '.join(found)}; they come from another network: refit with `sbdata fit-zone {scenario.name}`, "
+            f"{', '.join(found)}; they come from another network: refit with `sbdata fit-zone "
+            f"{scenario.zone_network or scenario.name}{modes}`, "
             "which writes the network and its reset states together"
         )
     return None

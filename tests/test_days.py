@@ -219,7 +219,9 @@ def test_fit_across_days_with_modes_carries_them_into_the_reset_states(tiny_days
     cached = cache_dir() / "reset" / f"{one.reset_states_name()}.npz"
     np.savez_compressed(cached, nodes=np.full((3, params.n_nodes - n_zones), 290.0))
     try:
-        with pytest.raises(ScenarioError, match=f"do not fit its zone network of {params.n_nodes}.*fit-zone"):
+        with pytest.raises(
+            ScenarioError, match=f"do not fit its zone network of {params.n_nodes}.*fit-zone {one.name} --modes 1`"
+        ):
             day_reset_fields(one, zone)
         with np.load(tmp_path / "reset" / f"{one.reset_states_name()}.npz") as d:
             np.savez_compressed(cached, nodes=d["nodes"])
