@@ -162,24 +162,29 @@ TINY_KW = {"plan_scale": 0.15, "calibrated": False}
 
 
 @pytest.mark.parametrize(
-    "name", [f"sb1-{climate}{kind}" for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
+    ("name", "zone_modes"),
+    [(f"sb1-{climate}{kind}", None) for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
+    + [(f"sb1-{climate}{kind}", 2) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")],
 )
-def test_shipped_scenarios_find_their_searched_floors(name, private_cache, monkeypatch):
+def test_shipped_scenarios_find_their_searched_floors(name, zone_modes, private_cache, monkeypatch):
     """The package's floors are found by the digest of the scenario as it is now: a setting added to
-    Scenario with a default (as the day-sampling ones were) must not orphan them."""
+    Scenario with a default (as the day-sampling ones and zone_modes were) must not orphan them, and the
+    2-mode networks have floors of their own."""
     from sbdata.env import EnvConfig
     from sbdata.floor_search import floor_path, scenario_digest
     from sbdata.scenarios import DATA_DIR, SCENARIOS
 
-    config = EnvConfig(scenario=name)
+    config = EnvConfig(scenario=name, zone_modes=zone_modes)
+    if zone_modes:
+        assert scenario_digest(config) != scenario_digest(EnvConfig(scenario=name))
     path = floor_path(config)
     assert path is not None and path.parent == DATA_DIR / "floor", f"no searched floor ships for {name}"
     text = path.read_text()
     assert json.loads(text)["digest"] == scenario_digest(config)
     assert "episode_return" not in text and "capped" not in text, "a floor file holds no reward figures"
     digest = scenario_digest(config)
-    assert scenario_digest(EnvConfig(scenario=name, reward_max_electricity_w=1e5)) == digest
-    assert scenario_digest(EnvConfig(scenario=name, physics=config.resolve().physics)) == digest
+    assert scenario_digest(EnvConfig(scenario=name, zone_modes=zone_modes, reward_max_electricity_w=1e5)) == digest
+    assert scenario_digest(EnvConfig(scenario=name, zone_modes=zone_modes, physics=config.resolve().physics)) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(description="reworded"))
     assert scenario_digest(config) == digest
     monkeypatch.setitem(SCENARIOS, name, SCENARIOS[name].replace(evaluation_seed=1))
