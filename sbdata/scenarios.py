@@ -215,7 +215,7 @@ SCENARIOS: dict[str, Scenario] = {
 
 def _family(climate: str, low_high: tuple[float, float], first: str, seed: int, words: str) -> dict[str, Scenario]:
     """A climate's day-sampling scenario (28 days from `first`, every 4th held out) and the held-out week
-    after it, both on one continuous 35-day run under daily weather."""
+    after it, both on one continuous 35-day run under daily weather, on the 2-mode zone network."""
     run = dict(
         sinusoid_k=low_high,
         weather_model="daily",
@@ -223,6 +223,7 @@ def _family(climate: str, low_high: tuple[float, float], first: str, seed: int, 
         run_start=first,
         run_days=35,
         reward_max_electricity_w=REWARD_CAP_W,
+        zone_modes=2,  # the network with 2 modes a zone (docs/validation.md); their v1/v2 datasets pin 0
     )
     week = (date.fromisoformat(first) + timedelta(days=28)).isoformat()
     return {

@@ -65,7 +65,9 @@ def tiny_days(tmp_path_factory):
     cache = tmp_path_factory.mktemp("days-cache")
     old = os.environ.get("SBDATA_CACHE")
     os.environ["SBDATA_CACHE"] = str(cache)
-    sc = get_scenario("sb1-winter-days", plan_scale=0.15, run_days=3, sample_days=2, held_out_every=2, spinup_days=1)
+    sc = get_scenario(
+        "sb1-winter-days", plan_scale=0.15, run_days=3, sample_days=2, held_out_every=2, spinup_days=1, zone_modes=0
+    )  # node means only: the tests that fit modes ask for them
     yield sc
     if old is None:
         os.environ.pop("SBDATA_CACHE", None)

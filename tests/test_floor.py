@@ -150,10 +150,11 @@ def test_hourly_policy_follows_the_local_hour():
 def test_zone_modes_reach_the_env_and_the_hints():
     from sbdata.cli import build_parser, env_config, env_flags
 
-    args = build_parser().parse_args(["floor", "--scenario", "sb1-summer-days", "--zone-modes", "2"])
-    assert env_flags(args) == "--scenario sb1-summer-days --zone-modes 2"
+    assert env_config(build_parser().parse_args(["floor", "--scenario", "sb1-summer-days"])).resolve().zone_modes == 2
+    args = build_parser().parse_args(["floor", "--scenario", "sb1-summer-days", "--zone-modes", "0"])
+    assert env_flags(args) == "--scenario sb1-summer-days --zone-modes 0"
     sc = env_config(args).resolve()
-    assert sc.zone_modes == 2 and sc.network_name().endswith("-days-operational-modes2")
+    assert sc.zone_modes == 0 and sc.network_name().endswith("-days-operational")
     with pytest.raises(SystemExit):
         build_parser().parse_args(["floor", "--zone-modes", "-1"])
 
@@ -164,18 +165,18 @@ TINY_KW = {"plan_scale": 0.15, "calibrated": False}
 @pytest.mark.parametrize(
     ("name", "zone_modes"),
     [(f"sb1-{climate}{kind}", None) for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
-    + [(f"sb1-{climate}{kind}", 2) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")],
+    + [(f"sb1-{climate}{kind}", 0) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")],
 )
 def test_shipped_scenarios_find_their_searched_floors(name, zone_modes, private_cache, monkeypatch):
     """The package's floors are found by the digest of the scenario as it is now: a setting added to
     Scenario with a default (as the day-sampling ones and zone_modes were) must not orphan them, and the
-    2-mode networks have floors of their own."""
+    days scenarios' node-mean networks (`zone_modes=0`, their v1 and v2 datasets') keep floors of their own."""
     from sbdata.env import EnvConfig
     from sbdata.floor_search import floor_path, scenario_digest
     from sbdata.scenarios import DATA_DIR, SCENARIOS
 
     config = EnvConfig(scenario=name, zone_modes=zone_modes)
-    if zone_modes:
+    if zone_modes is not None:
         assert scenario_digest(config) != scenario_digest(EnvConfig(scenario=name))
     path = floor_path(config)
     assert path is not None and path.parent == DATA_DIR / "floor", f"no searched floor ships for {name}"

@@ -169,7 +169,7 @@ def test_a_shipped_spec_reruns_in_the_env_of_its_committed_results(name, real_ca
 
 
 @pytest.mark.parametrize("name", ["paper", "buffer-mix", "default", "converged"])
-def test_a_committed_study_directory_accepts_todays_environments(name):
+def test_a_committed_study_directory_accepts_todays_environments(name, real_catalogue):
     """The environment digests a published study recorded are what this sbdata computes for its spec: a
     setting added since, at the value that runs what ran before it (`SETTINGS_ADDED_LATER`), does not make
     `sbdata study run` refuse the directory as made on other settings."""
