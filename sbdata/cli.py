@@ -209,7 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
         "a second grid run of every fitting date; the network is written as the scenario's with zone_modes N, "
-        "without the modes' cell weights, which stay in --work). Default: the scenario's zone_modes, 0",
+        "without the modes' cell weights, which stay in --work). Default: the scenario's zone_modes (2 for "
+        "sb1-*-days; their shipped networks were fitted with --modes 2 --excitation)",
     )
     fz.add_argument(
         "--excitation",
@@ -407,8 +408,8 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         "--zone-modes",
         type=non_negative_int,
         metavar="N",
-        help="zone fidelity: the network whose state carries N modes a zone (default: the scenario's, 0; the "
-        "day-sampling scenarios and their weeks ship a 2-mode network too: docs/validation.md)",
+        help="zone fidelity: the network whose state carries N modes a zone (default: the scenario's, 2 for "
+        "sb1-*-days and sb1-*-week, else 0; 0 runs the days scenarios' node-mean networks: docs/validation.md)",
     )
 
 
