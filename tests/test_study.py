@@ -132,6 +132,11 @@ def test_short_names_resolve_to_the_newest_version_of_the_runs_env(real_catalogu
     for old, differs in (("v3", "reward_max_electricity_w"), ("v1", "reset")):
         with pytest.raises(BufferSpecError, match=f"recorded in another env .*{differs}"):
             check_sources([Source(f"sbdata/sb1-winter/schedule-{old}", 288)], make_config(scenario="sb1-winter"))
+    # The days scenarios' v3 is on their 2-mode network, v2 on the node-mean one (`zone_modes=0`).
+    assert resolve_source("schedule", "sb1-winter-days") == "sbdata/sb1-winter-days/schedule-v3"
+    assert resolve_source("schedule", "sb1-winter-days", {"zone_modes": 0}) == "sbdata/sb1-winter-days/schedule-v2"
+    with pytest.raises(BufferSpecError, match="recorded in another env .*zone_modes"):
+        check_sources([Source("sbdata/sb1-winter-days/schedule-v2", 288)], make_config(scenario="sb1-winter-days"))
 
 
 @pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix", "default", "converged"])
