@@ -17,7 +17,8 @@ For one day-sampling scenario, at full size:
    (how far a model that starts 0.02 K off must end up, once the thermostats near their switching points
    decide differently);
 4. networks fitted to the scenario's fitting dates (`sbdata.fit_zone.FIT_DAYS` of them) in variants of
-   the structure and the fit: the shipped one, 3-hour fit windows, a centre node in every large core
+   the structure and the fit: the shipped node-mean one (`shipped`: `zone_modes=0`; the days scenarios' default
+   since 2026-12-24 is `modes-excitation`), 3-hour fit windows, a centre node in every large core
    (`centre_cells`), and a state with 2 or 4 modes per zone (`zone_fit.residual_modes`, from snapshots
    every hour of the fitting dates' grid runs), the shipped structure fitted on about twice the
    dates (`dates`: the fitting dates and every other training date; is the fit short of data?), and
