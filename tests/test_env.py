@@ -32,6 +32,16 @@ def test_check_env_passes(tiny_env, fidelity):
     check_env(env.unwrapped)
 
 
+@pytest.mark.parametrize("scenario", ["sb1-winter-days", "sb1-summer-week"])
+def test_check_env_passes_on_the_shipped_2_mode_networks(scenario):
+    """The days scenarios and their weeks run their 2-mode networks by default, from shipped reset states
+    that carry the modes (126 zones x 2 beside the nodes)."""
+    env = gym.make("sbdata/SB1-v0", scenario=scenario)
+    check_env(env.unwrapped)
+    params = env.unwrapped.core.building.thermal.params
+    assert params.n_modes == 2 * 126 and env.unwrapped.core.state.temp.shape == (1, params.n_nodes)
+
+
 def test_registered_ids_and_spaces(tiny_env):
     env = gym.make("sbdata/SB1Winter-v1", **tiny_env)
     assert env.unwrapped.scenario.name == "sb1-winter"
