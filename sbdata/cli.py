@@ -210,13 +210,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="day-sampling scenarios: N modes a zone in the state (within-node patterns from grid snapshots; "
         "a second grid run of every fitting date; the network is written as the scenario's with zone_modes N, "
         "without the modes' cell weights, which stay in --work). Default: the scenario's zone_modes (2 for "
-        "sb1-*-days; their shipped networks were fitted with --modes 2 --excitation)",
+        "sb1-*-days, whose shipped networks `sbdata fit-zone sb1-<climate>-days` refits)",
     )
     fz.add_argument(
         "--excitation",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
         help="day-sampling scenarios: also fit on every fitting date under identification policies that offset "
-        "each zone's thermostat at random, so neighbouring zones heat independently (a third grid run a date)",
+        "each zone's thermostat at random, so neighbouring zones heat independently (a third grid run a date). "
+        "Default: on for a network with modes (as the shipped 2-mode networks were fitted), else off",
     )
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     fz.add_argument("--plan-scale", type=number, metavar="S", help="linear scale of the generated plan (default 1.0)")
@@ -530,7 +531,8 @@ def fit_zone(args: argparse.Namespace) -> int:
             weeks = [w for w in SCENARIOS.values() if w.zone_network == sc.name]
             work = Path(args.work) if args.work else None
             week = weeks[0].replace(zone_modes=sc.zone_modes) if weeks else None
-            report = run_fit_days(sc, week, out, work, excitation=args.excitation)
+            excitation = bool(sc.zone_modes) if args.excitation is None else args.excitation
+            report = run_fit_days(sc, week, out, work, excitation=excitation)
             print(json.dumps({k: v for k, v in report.items() if k != "days"}, indent=2))
         return 0
     if any(s.zone_modes for s in scenarios) or args.excitation:

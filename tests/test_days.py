@@ -305,3 +305,29 @@ def test_a_shipped_days_network_reruns_its_fit_report(climate, modes):
     config = make_config(scenario=sc.name, zone_modes=modes)
     day = run_episodes(config, rule_policy("schedule", config), [0], [date])[0]
     assert day.total_cost_usd == pytest.approx(row["zone_cost_usd"], abs=0.005)
+
+
+@pytest.mark.parametrize(
+    ("flags", "modes", "excitation"),
+    [
+        ([], 2, True),
+        (["--modes", "0"], 0, False),
+        (["--no-excitation"], 2, False),
+        (["--modes", "0", "--excitation"], 0, True),
+    ],
+)
+def test_fit_zone_refits_a_days_scenarios_shipped_network_by_default(flags, modes, excitation, monkeypatch, tmp_path):
+    """`sbdata fit-zone sb1-<climate>-days` fits what ships: the scenario's 2 modes a zone, with the
+    identification days; `--modes 0` the node-mean network without them; either flag overrides."""
+    import sbdata.fit_zone
+    from sbdata.cli import main
+
+    seen = []
+    monkeypatch.setattr(
+        sbdata.fit_zone,
+        "run_fit_days",
+        lambda sc, week, out, work, excitation: seen.append((sc, week, excitation)) or {},
+    )
+    assert main(["fit-zone", "sb1-summer-days", *flags, "--out", str(tmp_path)]) == 0
+    ((sc, week, used),) = seen
+    assert (sc.zone_modes, week.zone_modes, used) == (modes, modes, excitation) and week.name == "sb1-summer-week"
