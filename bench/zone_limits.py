@@ -62,6 +62,11 @@ SHIFT_K = 0.02  # part 3: the start fields warmed by this much (default)
 MODES = (2, 4)  # modes per zone; recorded once with the most, the fewer are the leading ones of those
 
 
+def floats(text: str) -> list[float]:
+    """A comma-separated list of numbers (K), for `--shift`."""
+    return [float(v) for v in text.split(",")]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="sb1-winter-days")
@@ -74,7 +79,7 @@ def main() -> None:
     )
     ap.add_argument(
         "--shift",
-        type=lambda text: [float(v) for v in text.split(",")],
+        type=floats,
         default=[SHIFT_K],
         help="part 3: K added to every start field, comma-separated for several (a negative first: --shift=-0.01)",
     )
@@ -144,11 +149,12 @@ def grid_checks(sc, grid, field: np.ndarray, date: str, ref: Trajectory, compare
     result["flattened_start"] = {"within_node_std_k": spread, **compare("flattened start", flat_run, ref)}
 
 
-def start_sensitivity(sc, grid, fields, dates, held, recorded, work, compare, shift: float) -> dict:
-    """Part 3: every date of `held` from its start field warmed by `shift` K, against the grid from the field."""
-    print(f"3. the grid from its start fields {shift:+g} K, same shuffle seeds, on {len(held)} dates:")
+def start_sensitivity(sc, grid, fields, dates, shift_dates, recorded, work, compare, shift: float) -> dict:
+    """Part 3: every date of `shift_dates` from its start field warmed by `shift` K, against the grid from the
+    field."""
+    print(f"3. the grid from its start fields {shift:+g} K, same shuffle seeds, on {len(shift_dates)} dates:")
     rows = []
-    for d in held:
+    for d in shift_dates:
         saved = None if work is None else work / f"grid-{sc.reset_key()}-{d}-{STEPS_PER_DAY}-shift{shift}.npz"
         warmer = fields[dates.index(d)] + np.float32(shift)
         shifted = Trajectory.cached(

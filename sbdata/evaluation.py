@@ -29,11 +29,8 @@ from sbdata.shipped import shipped
 from sbdata.train.common import environment_digest
 
 HELD_OUT = 10
-ADDED_LATER = (
-    "reward_max_electricity_w",
-    "weather_csv",
-    "zone_modes",
-)  # EnvConfig fields newer than the first evaluation records
+# EnvConfig fields newer than the first evaluation records (left out of evaluation ids when unset)
+ADDED_LATER = ("reward_max_electricity_w", "weather_csv", "zone_modes")
 SCHEMA = shipped("eval") / "record.schema.json"
 
 
