@@ -26,6 +26,7 @@ from sbdata.sim.config import RewardConfig
 from sbdata.sim.inputs.clock import parse_time, utc_offset_hours
 from sbdata.sim.inputs.weather import DailyWeather, ReplayWeather, SinusoidWeather, Weather
 from sbdata.sim.physics import Physics
+from sbdata.sim.profiles import get_profile
 from sbdata.sim.plan.plan_generator import SB1Layout, generate_sb1_plan
 from sbdata.sim.simulator import Building, make_building
 from sbdata.sim.thermal.zone_model import ZoneParams
@@ -93,7 +94,9 @@ class Scenario:
         return SB1Layout(end_office_width_m=self.end_office_width_m if self.calibrated else None)
 
     def plan(self) -> np.ndarray:
-        return generate_sb1_plan(self.plan_seed, self.plan_scale, layout=self.layout())
+        """The generated plan at the physics profile's cell size (0.1 m for sbsim's, 0.2 m for the realistic)."""
+        cell = get_profile(self.physics).building.cell_size_m
+        return generate_sb1_plan(self.plan_seed, self.plan_scale, cell_size_m=cell, layout=self.layout())
 
     def weather_key(self) -> str:
         """Names the weather: a replay file by the sha256 of its bytes (not its path), the daily model by
@@ -250,6 +253,20 @@ def _family(climate: str, low_high: tuple[float, float], first: str, seed: int, 
 SCENARIOS.update(_family("winter", (273.15, 283.15), "2023-01-02", 1, "winter"))
 SCENARIOS.update(_family("summer", (288.15, 293.15), "2023-07-03", 2, "summer"))
 SCENARIOS.update(_family("shoulder", (281.15, 289.15), "2023-04-03", 3, "spring"))
+
+
+def _realistic(base: Scenario) -> Scenario:
+    """`base` on the realistic physics profile (`sbdata.sim.profiles`): the same days, weather and bounds, named
+    `sb1-realistic-...`; node-mean zone networks with interior-mass nodes (no modes)."""
+    name = base.name.replace("sb1-", "sb1-realistic-", 1)
+    network = base.zone_network and base.zone_network.replace("sb1-", "sb1-realistic-", 1)
+    words = base.description.replace("SB1", "SB1 on the realistic physics (real materials, interior mass, gains, "
+                                     "sun, sized plant)", 1)
+    return base.replace(name=name, description=words, physics="realistic", zone_network=network, zone_modes=0,
+                        reward_max_electricity_w=REWARD_CAP_W)  # fmt: skip
+
+
+#REALISTIC_REG
 RESET_KINDS = ("operational", "conditioned")
 # Scenario settings newer than the published records, each with the value that runs what ran before it
 # existed: digests leave a setting out at that value, so they stay what they were.
@@ -339,8 +356,10 @@ def _plan(scenario: Scenario) -> np.ndarray:
 def build(
     scenario: Scenario, fidelity: str = "zone", physics: Physics | None = None, zone_params: ZoneParams | None = None
 ) -> Building:
-    """The scenario's building at `fidelity` ("zone" or "grid"); `zone_params` overrides the installed network."""
-    physics = physics or Physics.named(scenario.physics)
+    """The scenario's building at `fidelity` ("zone" or "grid"); `zone_params` overrides the installed network.
+
+    physics: switches in place of the scenario's profile's (its building, plant and gains configurations stay)."""
+    profile = get_profile(scenario.physics)
     params = zone_params
     if fidelity == "zone" and params is None:
         path = zone_params_path(scenario)
@@ -360,7 +379,8 @@ def build(
         params = _load_zone_params(str(path))
     reward = RewardConfig(max_electricity_rate_w=scenario.reward_max_electricity_w)
     return make_building(
-        _plan(scenario), scenario.weather(), physics, fidelity=fidelity, zone_params=params, reward=reward
+        _plan(scenario), scenario.weather(), physics or profile.physics, profile.building, fidelity=fidelity,
+        zone_params=params, reward=reward, gains=profile.gains, plant=profile.plant,
     )
 
 

@@ -73,11 +73,18 @@ def test_a_step_of_the_realistic_building_conserves_energy_and_pays_for_its_heat
     heating = out["tstat_mode"] == 1
     assert heating.any()
     terminals = building.terminals
-    air = np.where(heating, 1.0, building.plant.min_flow_fraction) * terminals.air_flow
+    air = out["damper"] * terminals.air_flow  # the boxes modulate: their damper and valve as fractions
+    assert np.all((0.0 <= out["damper"]) & (out["damper"] <= 1.0) & (0.0 <= out["reheat_valve"]))
+    assert np.all(out["reheat_valve"] <= 1.0) and np.all(out["reheat_valve"][~heating] == 0.0)
     coil = np.where(
         heating, air * AIR_HEAT_CAPACITY * (out["zone_discharge_air_temp"] - out["t_supply_air_solve"][:, None]), 0.0
     )
-    water = (heating * terminals.water_flow).sum(axis=1)
+    water = (out["reheat_valve"] * terminals.water_flow).sum(axis=1)
+    # heating, a box gives the heat that brings its air to the comfort window's middle, at most what it can
+    mid = 0.5 * sum(building.schedule.comfort_window_k)
+    asked = terminals.air_capacity_j_k / 300.0 * (mid - out["zone_temp_pre"])
+    assert np.all(out["q_zone_w"][heating] <= asked[heating] + 1e-6)
+    assert np.any(np.isclose(out["q_zone_w"][heating], asked[heating]))
     assert np.allclose(water * WATER_HEAT_CAPACITY * (out["water_setpoint_k"] - out["boiler_return_water_temp"]),
                        coil.sum(axis=1))  # fmt: skip
     # the boiler also keeps its tank: its loss to outside and the heat the tank water gains (< 0 while it cools)

@@ -94,6 +94,7 @@ class PlantConfig:
     recirculation: float = 0.8  # recirculated share of the supply air at minimum outdoor air
     economizer: bool = True  # more outdoor air when it cools the supply air for free
     min_flow_fraction: float = 0.25  # a VAV's damper when it neither heats nor cools
+    vav_gain: float = 1.0  # a VAV box's proportional loop: heat asked = gain x air capacity / dt x (target - zone)
     coil_effectiveness: float = 0.7  # a water coil's Q = eps * min(C_air, C_water) * (T_water - T_air)
     boiler_efficiency: float = 0.81  # gas in = heat to the water / efficiency
     cooling_cop: float = 3.4  # cooling coil electricity = heat removed / COP
@@ -112,6 +113,8 @@ class PlantConfig:
     cooling_sizing_factor: float = 1.15
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.vav_gain, int | float) and 0.0 < self.vav_gain <= 4.0):
+            raise ValueError(f"vav_gain must be in (0, 4], got {self.vav_gain!r}")
         for name in ("recirculation", "min_flow_fraction", "coil_effectiveness", "boiler_efficiency"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 < value <= 1) and not (name == "recirculation" and value == 0):

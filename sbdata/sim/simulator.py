@@ -338,7 +338,9 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
     if terminals is None:
         setup = hvac_setup(batch)(*setup_in, c)
     else:
-        setup = sized_setup(batch)(*setup_in, terminals.air_flow, terminals.water_flow, building.plant_constants)
+        setup = sized_setup(batch)(
+            *setup_in, terminals.air_flow, terminals.water_flow, terminals.air_capacity_j_k, building.plant_constants
+        )
     mode, damper, valve, discharge, q_zone, t_mix0, t_sa0, flow, water_flow, return_k, requests = setup
     state.mode, state.comfort_before, state.zone_sensor = mode, comfort0, zone_pre
     state.water_setpoint, state.air_setpoint = water_k, air_k

@@ -28,12 +28,14 @@ OUTDOOR_AIR_KG_S_PER_M2 = 0.43e-3 * 1.2  # 0.43 L/s per m2 of floor (the DOE med
 
 @dataclass(frozen=True)
 class Terminals:
-    """Each zone's VAV box (Z,): design air flow (kg/s), reheat-coil water flow (kg/s) and the design loads (W)."""
+    """Each zone's VAV box (Z,): design air flow (kg/s), reheat-coil water flow (kg/s), the design loads (W) and
+    the heat capacity of the zone's air its controller acts on (J/K)."""
 
     air_flow: np.ndarray
     water_flow: np.ndarray
     heating_load_w: np.ndarray
     cooling_load_w: np.ndarray
+    air_capacity_j_k: np.ndarray
 
 
 def steady_zone_heat(grid: ImplicitGrid, fp: FloorPlan, inside_k: float, outside_k: float) -> np.ndarray:
@@ -85,4 +87,6 @@ def size_terminals(
     )
     coil = air * AIR_HEAT_CAPACITY * (plant.design_discharge_k - plant.design_supply_air_k)
     water = coil / (WATER_HEAT_CAPACITY * plant.design_water_drop_k)
-    return Terminals(air_flow=air, water_flow=water, heating_load_w=heating, cooling_load_w=cooling)
+    zone = fp.zone_id.ravel()[grid.unknowns]
+    capacity = np.bincount(zone[zone >= 0], weights=grid.storage[zone >= 0] * grid.time_step, minlength=fp.n_zones)
+    return Terminals(air, water, heating, cooling, capacity)

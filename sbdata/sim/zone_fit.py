@@ -38,10 +38,12 @@ from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.thermal.zone_model import (
     AIR_LAYERS,
     LAYER_EDGES_CELLS,
+    MASS_LAYER,
     MODE_LAYER,
     SHELL_LAYER,
     WALL_LAYER,
     ZoneParams,
+    air_nodes,
     cell_nodes,
     fields_to_state,
     node_means,
@@ -59,7 +61,7 @@ class Trajectory:
 
     nodes_pre: np.ndarray  # (N, B, n) K
     nodes_post: np.ndarray  # (N, B, n) K
-    heat_w: np.ndarray  # (N, B, Z) VAV heat that entered the step's solve
+    heat_w: np.ndarray  # (N, B, Z) VAV heat (and any internal and solar gains) that entered the step's solve
     outside_k: np.ndarray  # (N, B) T_inf(t_k)
     rec_k: np.ndarray  # (N, B) the grid's return temperature at t_k, before the solve
     zone_post: np.ndarray  # (N, B, Z) the grid's own zone means after each step
@@ -119,7 +121,12 @@ def record(
     out = {f: [] for f in Trajectory.fields()}
 
     def nodes() -> np.ndarray:
-        return fields_to_state(cell_node, n, modes, state.temp.reshape(b, -1))
+        fields = state.temp.reshape(b, -1)
+        mass = None
+        if state.mass is not None:  # the mass under each air CV (elsewhere the CV's own temperature, unused)
+            mass = np.array(fields, np.float64)
+            mass[:, building.thermal.implicit.unknowns] = state.mass
+        return fields_to_state(cell_node, n, modes, fields, mass, zl[:, 1])
 
     for k in tqdm(range(n_steps), disable=not progress, file=sys.stderr, unit="step", desc="recording"):
         actions = [p(state.t[i : i + 1], k) for i, p in enumerate(policies)]
@@ -138,7 +145,8 @@ def record(
         o = step(building, state, water, air)
         out["nodes_pre"].append(before)
         out["nodes_post"].append(nodes())
-        out["heat_w"].append(heat if heat is not None else o["q_zone_w"])
+        heat = heat if heat is not None else o["q_zone_w"]
+        out["heat_w"].append(heat + o["gains_w"] if "gains_w" in o else heat)  # gains enter the solve as VAV heat
         out["outside_k"].append(o["outside_temp_solve"])
         out["rec_k"].append(o["t_rec_solve"])
         out["zone_post"].append(o["zone_temp_post"])
@@ -212,12 +220,19 @@ def fit(
     fp = building.floorplan
     cell_node, zl = cell_nodes(fp, layer_edges, centre_cells)
     n_modes = 0 if modes is None else modes.shape[0]
-    if cell_node.max() + 1 + n_modes != data.nodes_pre.shape[-1]:
+    mass_of = air_nodes(zl[:, 1]) if has_mass(building) else np.zeros(0, int)  # the air node of each mass node
+    if n_modes and len(mass_of):
+        raise ValueError("a zone network with interior-mass nodes takes no modes")
+    expected = cell_node.max() + 1 + len(mass_of) + n_modes
+    if expected != data.nodes_pre.shape[-1]:
         raise ValueError(
             f"the trajectories hold {data.nodes_pre.shape[-1]} nodes, the layout (layer_edges {layer_edges}, "
-            f"centre_cells {centre_cells}, {n_modes} modes) gives {cell_node.max() + 1 + n_modes}: record them "
-            "with the same layout"
+            f"centre_cells {centre_cells}, {len(mass_of)} mass nodes, {n_modes} modes) gives {expected}: record "
+            "them with the same layout"
         )
+    n_grid_nodes = len(zl)
+    zl = np.vstack([zl, np.stack([zl[mass_of, 0], np.full(len(mass_of), MASS_LAYER)], axis=1)])
+    mass_node = dict(zip(mass_of.tolist(), range(n_grid_nodes, n_grid_nodes + len(mass_of)), strict=True))
     n_cell, z = len(zl), fp.n_zones
     per_zone = n_modes // z
     if n_modes:
@@ -254,7 +269,12 @@ def fit(
         """Node p's row of A, its e and its heat gain."""
         zone = zl[p, 0]
         own_modes = modes_of_zone[zone] if with_modes else []
-        others = [o for o in nodes_of_zone[zone] if o != p]
+        # A mass node exchanges heat with the air above it only; the air with its own mass node only.
+        others = [o for o in nodes_of_zone[zone] if o != p and zl[o, 1] != MASS_LAYER]
+        if zl[p, 1] == MASS_LAYER:
+            others = [mass_of[p - n_grid_nodes]]
+        elif p in mass_node:
+            others.append(mass_node[p])
         # Heat crosses a shared wall between air near it on both sides: couple to each air node of the
         # neighbouring zones, not to their means (which their cold outer layers drag down).
         others += [o for j in adj[zone].indices for o in nodes_of_zone[j] if is_air[o]] if is_air[p] else []
@@ -358,6 +378,11 @@ def fit(
         centre_cells=centre_cells,
         modes=modes,
     )
+
+
+def has_mass(building: Building) -> bool:
+    """Whether `building`'s grid carries interior-mass nodes (the direct solve with `Physics.interior_mass`)."""
+    return getattr(building.thermal, "implicit", None) is not None and building.physics.interior_mass
 
 
 def _assemble(fitted: dict[int, tuple[dict, float, float]], n: int, z: int, zl: np.ndarray):

@@ -4,10 +4,14 @@ sbsim's SB1 gives every VAV the same 0.035 kg/s, counts the air handler's heatin
 COP 1, charges each heating VAV 1,800 W of pump whatever it draws (kg/s of water used as m3/s) and heats the
 boiler's water for free (return water read from the discharge air). Here instead:
 
-- each zone's VAV box has its own design air flow and reheat-coil water flow (`sbdata.sim.sizing`); its damper
-  is open when the thermostat heats or cools, at `min_flow_fraction` otherwise in the comfort window (the
-  occupied hours' ventilation) and shut outside it (the fan runs at night only for the zones that call for
-  heat or cooling, as a night cycle does), its valve open when heating;
+- each zone's VAV box has its own design air flow and reheat-coil water flow (`sbdata.sim.sizing`) and modulates
+  them, as a VAV box's controller does (ASHRAE Guideline 36's dual-maximum reheat sequence, with a proportional
+  loop): when its thermostat heats or cools, it asks for the heat that brings its zone's air to the middle of the
+  comfort window within the step (its air's heat capacity over the step times the distance). Heating, it opens
+  its reheat valve at the minimum air flow up to the design discharge air temperature, then raises the air flow
+  up to the design flow; cooling, it raises the air flow between the minimum and the design flow. Neither
+  heating nor cooling, it is at `min_flow_fraction` in the comfort window (the occupied hours' ventilation) and
+  shut outside it (the fan runs at night only for the zones that call, as a night cycle does);
 - a water coil gives the air eps * min(C_air, C_water) * (T_water - T_air) (effectiveness `coil_effectiveness`),
   and the water returns colder by what it gave;
 - the air handler mixes return air with at least `1 - recirculation` outdoor air, and with more when that
@@ -66,7 +70,9 @@ AIR_DENSITY = 1.2  # kg/m3, the supply air whose volume the fan moves
     TANK_LOSS_W_PER_K,
     TANK_MASS_KG,
     ECONOMIZER,
-) = range(18)
+    DESIGN_DISCHARGE_K,
+    VAV_GAIN,
+) = range(20)
 
 
 def plant_constants(plant: PlantConfig, hvac: HvacConfig, design_flow_kg_s: float, dt_s: float) -> np.ndarray:
@@ -89,6 +95,8 @@ def plant_constants(plant: PlantConfig, hvac: HvacConfig, design_flow_kg_s: floa
             devices.tank_loss_coefficient(hvac),
             hvac.tank_water_capacity_m3 * 1000.0,
             float(plant.economizer),
+            plant.design_discharge_k,
+            plant.vav_gain,
         ]
     )
 
@@ -117,15 +125,58 @@ def fan_power(flow: float, p: np.ndarray) -> float:
     return p[FAN_DESIGN_W] * max(p[FAN_C0] + f * (p[FAN_C1] + f * (p[FAN_C2] + f * p[FAN_C3])), 0.0)
 
 
+@inline_kernel
+def discharge_limit(flow: float, design_water: float, supply_k: float, water_k: float, p: np.ndarray) -> float:
+    """The warmest discharge air (K) a box gives at `flow` kg/s with its valve open: its coil's, at most the
+    design discharge air temperature."""
+    q = coil_heat(flow, design_water, supply_k, water_k, p[COIL_EFFECTIVENESS])
+    return min(supply_k + q / (flow * AIR_HEAT_CAPACITY), max(p[DESIGN_DISCHARGE_K], supply_k))
+
+
+@inline_kernel
+def vav_box(
+    mode: int, idle: float, zone_k: float, target_k: float, capacity: float, design_air: float,
+    design_water: float, supply_k: float, water_k: float, p: np.ndarray,
+) -> tuple:  # fmt: skip
+    """One VAV box: (damper, valve, discharge K, heat into the zone W, coil heat W). It asks for the heat that
+    brings its zone's air (capacity J/K) to `target_k` within the step (heating or cooling mode), else gives
+    `idle` of its design flow at the supply air."""
+    m_min = max(p[MIN_FLOW_FRACTION], 1e-3) * design_air
+    need = p[VAV_GAIN] * capacity / p[DT_S] * (target_k - zone_k)
+    if mode == devices.HEAT and need > 0.0:
+        low = m_min * AIR_HEAT_CAPACITY * (discharge_limit(m_min, design_water, supply_k, water_k, p) - zone_k)
+        m = m_min
+        if need > low:  # the minimum flow at its warmest discharge is not enough: more air (dual maximum)
+            high = design_air * AIR_HEAT_CAPACITY * (
+                discharge_limit(design_air, design_water, supply_k, water_k, p) - zone_k
+            )
+            if high > low:
+                m = m_min + min((need - low) / (high - low), 1.0) * (design_air - m_min)
+        t_d = discharge_limit(m, design_water, supply_k, water_k, p)
+        t_d = max(min(t_d, zone_k + need / (m * AIR_HEAT_CAPACITY)), supply_k)
+        q_coil = m * AIR_HEAT_CAPACITY * (t_d - supply_k)
+        span = p[COIL_EFFECTIVENESS] * max(water_k - supply_k, 1e-9) * design_water * WATER_HEAT_CAPACITY
+        valve = min(q_coil / span, 1.0) if span > 0.0 else 0.0
+        return m / design_air, valve, t_d, m * AIR_HEAT_CAPACITY * (t_d - zone_k), q_coil
+    d = idle
+    if mode == devices.HEAT or mode == devices.COOL:  # calling, at least the minimum flow
+        d = m_min / design_air
+        if mode == devices.COOL and need < 0.0 and supply_k < zone_k:
+            d = min(max(need / (AIR_HEAT_CAPACITY * (supply_k - zone_k)), m_min), design_air) / design_air
+    m = d * design_air
+    return d, 0.0, supply_k, m * AIR_HEAT_CAPACITY * (supply_k - zone_k), 0.0
+
+
 @batch_kernel
 def sized_setup(
     mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_before, t_rec, t_inf, water_k, air_k, zone_air,
-    zone_water, p,
+    zone_water, zone_capacity, p,
 ):  # fmt: skip
     """Thermostats, VAVs and air handler at t_k from the pre-solve zone means (B, Z) (K), with each zone's design
-    air and water flows `zone_air`, `zone_water` (Z,) kg/s. Returns what `step_kernels.hvac_setup` does: (mode,
-    damper, valve, discharge K, zone heat W) of shape (B, Z) and (mixed air K, supply air K, air flow kg/s,
-    water flow kg/s, return water K, heating requests) of shape (B,)."""
+    air and water flows `zone_air`, `zone_water` (Z,) kg/s and its air's heat capacity `zone_capacity` (Z,) J/K.
+    Returns what `step_kernels.hvac_setup` does: (mode, damper, valve, discharge K, zone heat W) of shape (B, Z)
+    and (mixed air K, supply air K, air flow kg/s, water flow kg/s, return water K, heating requests) of shape
+    (B,)."""
     nb, nz = zone_temp.shape
     new_mode = np.empty((nb, nz), np.int8)
     damper = np.empty((nb, nz))
@@ -144,21 +195,19 @@ def sized_setup(
         coil_terms = np.empty(nz)
         t_mix[b] = mixed_air(t_rec[b], t_inf[b], air_k[b], p)
         t_sa[b] = air_k[b]
+        mid = 0.5 * (heating_sp[b] + cooling_sp[b])
         for z in range(nz):
             t = zone_temp[b, z]
             m = devices.thermostat_mode(mode[b, z], t, heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b])
             idle = p[MIN_FLOW_FRACTION] if comfort_now[b] else 0.0  # out of the comfort window: off unless called
-            d = 1.0 if (m == devices.HEAT) | (m == devices.COOL) else idle
-            v = 1.0 if m == devices.HEAT else 0.0
-            m_air, m_water = d * zone_air[z], v * zone_water[z]
-            q_coil = coil_heat(m_air, m_water, t_sa[b], water_k[b], p[COIL_EFFECTIVENESS])
-            t_d = t_sa[b] + q_coil / (m_air * AIR_HEAT_CAPACITY) if m_air > 0 else t_sa[b]
-            new_mode[b, z], damper[b, z], valve[b, z], discharge[b, z] = m, d, v, t_d
-            heat[b, z] = m_air * AIR_HEAT_CAPACITY * (t_d - t)
-            air_terms[z], water_terms[z], coil_terms[z] = m_air, m_water, q_coil
+            d, v, t_d, q, q_coil = vav_box(
+                m, idle, t, mid, zone_capacity[z], zone_air[z], zone_water[z], t_sa[b], water_k[b], p
+            )
+            new_mode[b, z], damper[b, z], valve[b, z], discharge[b, z], heat[b, z] = m, d, v, t_d, q
+            air_terms[z], water_terms[z], coil_terms[z] = d * zone_air[z], v * zone_water[z], q_coil
         flow[b] = pairwise_sum(air_terms, 0, nz)
         water_flow[b] = pairwise_sum(water_terms, 0, nz)
-        requests[b] = pairwise_sum(valve[b], 0, nz)
+        requests[b] = pairwise_sum(np.ceil(valve[b]), 0, nz)
         reheat = pairwise_sum(coil_terms, 0, nz)
         return_k[b] = water_k[b] - reheat / (water_flow[b] * WATER_HEAT_CAPACITY) if water_flow[b] > 0 else water_k[b]
     return new_mode, damper, valve, discharge, heat, t_mix, t_sa, flow, water_flow, return_k, requests

@@ -12,6 +12,11 @@ with `A` sparse (a node couples to the nodes of its own zone and the means of ne
 temperature (sbsim: the whole grid's mean, walls and outside cells included) is the linear readout
 `w_rec . x + r_out T_inf + r_0`.
 
+With interior mass (the realistic profile's floor slab: one mass node under every air CV of the grid), the
+state carries one *mass node* per air node after the cell nodes (`MASS_LAYER`): the mean temperature of the
+mass under that node's cells, coupled to its air node only. A grid field with no mass of its own gives its
+mass nodes its air nodes' temperatures (as the grid starts its mass nodes at their CVs').
+
 Optionally (`ZoneParams.modes`) the state also carries *modes*: per zone, the coefficients of the field's
 within-node pattern on a few fixed spatial patterns (`zone_fit.residual_modes`, from grid snapshots). A
 node mean says how much heat a node holds, not where in it; the modes carry where, which decides how
@@ -38,6 +43,7 @@ SHELL_LAYER = 4  # exterior-wall cells touching outside space
 CENTRE_LAYER = 5  # with `centre_cells`: core air farther than that from the zone's boundary
 N_LAYERS = 6
 MODE_LAYER = 6  # a mode of a zone's within-node pattern (`ZoneParams.modes`), after all the nodes
+MASS_LAYER = 7  # the interior mass under an air node's cells (`Physics.interior_mass`), after the cell nodes
 AIR_LAYERS = (0, 1, 2, CENTRE_LAYER)
 
 
@@ -75,6 +81,10 @@ class ZoneParams:
     @property
     def n_modes(self) -> int:
         return int(np.count_nonzero(self.node_layer == MODE_LAYER))
+
+    @property
+    def n_mass(self) -> int:
+        return int(np.count_nonzero(self.node_layer == MASS_LAYER))
 
     def save(self, path: str | Path, modes_matrix: bool = True) -> None:
         """Write the network; modes_matrix=False leaves out the modes' cell weights (a shipped network's
@@ -287,9 +297,25 @@ def node_means(cell_node: np.ndarray, n_nodes: int, temp: np.ndarray) -> np.ndar
     return np.stack([np.bincount(idx, weights=row[inside], minlength=n_nodes) / counts for row in flat])
 
 
-def fields_to_state(cell_node: np.ndarray, n_nodes: int, modes: sp.csr_matrix | None, fields: np.ndarray) -> np.ndarray:
-    """(B, n) states of fields (B, H*W): each node's cell mean (K), then each mode's projection (K)."""
+def air_nodes(node_layer: np.ndarray) -> np.ndarray:
+    """Indices of the air nodes among cell nodes' layers: the nodes that have a mass node, in its order."""
+    return np.flatnonzero(np.isin(node_layer, AIR_LAYERS))
+
+
+def fields_to_state(
+    cell_node: np.ndarray,
+    n_nodes: int,
+    modes: sp.csr_matrix | None,
+    fields: np.ndarray,
+    mass_fields: np.ndarray | None = None,
+    node_layer: np.ndarray | None = None,
+) -> np.ndarray:
+    """(B, n) states of fields (B, H*W): each node's cell mean (K), then with `mass_fields` (B, H*W: the mass
+    temperature under each air cell, K) each air node's mass mean (`node_layer` of the cell nodes says which are
+    air), then each mode's projection (K)."""
     means = node_means(cell_node, n_nodes, fields)
+    if mass_fields is not None:
+        means = np.hstack([means, node_means(cell_node, n_nodes, mass_fields)[:, air_nodes(node_layer)]])
     return means if modes is None else np.hstack([means, (modes @ fields.T.astype(np.float64)).T])
 
 
@@ -310,14 +336,17 @@ class ZoneModel:
     @classmethod
     def from_params(cls, params: ZoneParams, fp: FloorPlan) -> ZoneModel:
         nodes, zl = cell_nodes(fp, params.layer_edges, params.centre_cells)
-        n_cell_nodes = params.n_nodes - params.n_modes
+        n_cell_nodes = params.n_nodes - params.n_modes - params.n_mass
+        mass = air_nodes(zl[:, 1]) if params.n_mass else np.zeros(0, int)
         if (
             len(zl) != n_cell_nodes
             or not (
                 np.array_equal(zl[:, 0], params.node_zone[:n_cell_nodes])
                 and np.array_equal(zl[:, 1], params.node_layer[:n_cell_nodes])
             )
-            or not np.all(params.node_layer[n_cell_nodes:] == MODE_LAYER)
+            or not np.array_equal(params.node_zone[n_cell_nodes : n_cell_nodes + len(mass)], zl[mass, 0])
+            or not np.all(params.node_layer[n_cell_nodes : n_cell_nodes + len(mass)] == MASS_LAYER)
+            or not np.all(params.node_layer[n_cell_nodes + len(mass) :] == MODE_LAYER)
             or (params.modes is not None and params.modes.shape[1] != fp.shape[0] * fp.shape[1])
         ):
             raise ValueError(
@@ -344,8 +373,9 @@ class ZoneModel:
         )
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
-        """The state (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean (K), then the modes'
-        coefficients (K, projections of the field on them)."""
+        """The state (B, n) of grid fields (B, H, W) or (H, W): each node's cell mean (K), then any mass nodes (the
+        field's air nodes' means: mass at its air's temperature), then the modes' coefficients (K, projections of
+        the field on them)."""
         p = self.params
         if p.n_modes and p.modes is None:
             raise ValueError(
@@ -354,7 +384,9 @@ class ZoneModel:
                 "with `sbdata fit-zone --modes N --work DIR` to project fields (the weights stay in DIR)"
             )
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
-        return fields_to_state(self.cell_node, p.n_nodes - p.n_modes, p.modes, f)
+        n_cell = p.n_nodes - p.n_modes - p.n_mass
+        mass = f if p.n_mass else None  # the mass under each air cell at its air's temperature
+        return fields_to_state(self.cell_node, n_cell, p.modes, f, mass, p.node_layer[:n_cell])
 
     def initial(self, value: float | np.ndarray, batch: int) -> np.ndarray:
         """(B, n) states from a uniform K value (no pattern: modes 0), (n,) / (B, n) states (nodes, then any
