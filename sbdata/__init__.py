@@ -4,6 +4,8 @@ Importing the package registers the Gymnasium ids `sbdata/SB1-v0` (the `sb1-summ
 `sbdata/SB1Winter-v1` (`sb1-winter`) and `sbdata/SB1Shoulder-v1` (`sb1-shoulder`); all take the
 keywords of `sbdata.env.EnvConfig`. `sbdata/SB1Winter-v0` and `sbdata/SB1Shoulder-v0` are those
 scenarios with sbsim's 160 kW reward cap, which their building exceeds (docs/calibration.md).
+`sbdata/SB1RealisticWinter-v0`, `sbdata/SB1RealisticSummer-v0` and `sbdata/SB1RealisticShoulder-v0` are the
+same days on the realistic physics profile (`sb1-realistic-winter`, `-summer`, `-shoulder`; docs/physics.md).
 """
 
 import gymnasium as _gym
@@ -17,6 +19,9 @@ for _id, _scenario, _extra in (
     ("sbdata/SB1Winter-v1", "sb1-winter", {}),
     ("sbdata/SB1Shoulder-v0", "sb1-shoulder", _SBSIM_CAP),
     ("sbdata/SB1Shoulder-v1", "sb1-shoulder", {}),
+    ("sbdata/SB1RealisticWinter-v0", "sb1-realistic-winter", {}),
+    ("sbdata/SB1RealisticSummer-v0", "sb1-realistic-summer", {}),
+    ("sbdata/SB1RealisticShoulder-v0", "sb1-realistic-shoulder", {}),
 ):
     _gym.register(
         id=_id,

@@ -83,7 +83,12 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
             {
                 "row": f"searched-{kind}",
                 "policy": "24 hourly setpoint pairs (CMA-ES)"
-                + ("" if limit is None else f", comfort <= the schedule's {limit:.2f}%"),
+                + (
+                    ""
+                    if limit is None
+                    else f", comfort <= {limit:.2f}%"
+                    + (" (the scenario's limit)" if scenario.comfort_limit_pct is not None else " (the schedule's)")
+                ),
                 "water_bounds_k": list(scenario.water_bounds_k),
                 **day.to_dict(),
             }
@@ -95,7 +100,8 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
         if "total_cost_usd" in r:
             r["gap_to_floor_usd"] = r["total_cost_usd"] - floor
             r["gap_to_floor_pct"] = 100.0 * (r["total_cost_usd"] - floor) / floor
-    limit = by["schedule"]["comfort_violation_pct"]
+    limit = by["schedule"]["comfort_violation_pct"]  # the floor's comfort limit: the scenario's, else the schedule's
+    limit = limit if scenario.comfort_limit_pct is None else scenario.comfort_limit_pct
     beaten = [
         r["row"]
         for r in rows

@@ -4,8 +4,9 @@ A candidate is 24 hourly (water, air) setpoint pairs, piecewise constant by loca
 [-1, 1] (48 numbers). CMA-ES (the `cma` package) minimises the evaluation day's true cost at zone
 fidelity, a whole population per generation in one vector env. Two floors:
 - unconstrained: the cost alone;
-- constrained: the cost, with comfort violations (% of occupied zone-steps) no worse than the
-  schedule's on the same day; a candidate above that limit pays `PENALTY_USD_PER_PCT` per point.
+- constrained: the cost, with comfort violations (% of occupied zone-steps) no worse than the scenario's
+  `comfort_limit_pct` (the realistic scenarios': 5%), else the schedule's on the same day; a candidate above
+  that limit pays `PENALTY_USD_PER_PCT` per point.
 min-action, the schedule and the best constant setpoints of `sbdata.floor.best_constant` are injected
 into the first generation, so the search returns nothing worse than them: where min-action is the
 floor, the search finds it. The winners are then confirmed at grid fidelity (`confirm_on_grid`).
@@ -199,7 +200,8 @@ def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings 
     }
     for date in tqdm(held + training_dates(config), disable=not progress, file=sys.stderr, unit="date"):
         schedule = run_episodes(config, rule_policy("schedule", config), [sc.evaluation_seed], [date])[0]
-        found = search_floor(config, schedule.comfort_violation_pct, settings, False, date)
+        limit = schedule.comfort_violation_pct if sc.comfort_limit_pct is None else sc.comfort_limit_pct
+        found = search_floor(config, limit, settings, False, date)
         if grid and date in held:
             found["grid"] = confirm_on_grid(config, found, date)
         result["dates"][date] = {"schedule": schedule.to_dict(), "constrained": found}
@@ -211,17 +213,19 @@ def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings 
 
 def run_floor_search(config: EnvConfig, out_base, settings: SearchSettings = SearchSettings(), grid: bool = True,
                      progress: bool = False) -> dict:  # fmt: skip
-    """Both searched floors of `config`'s scenario (the comfort limit: the schedule's day), confirmed at grid
-    fidelity when `grid`; written to `out_base/floor/<scenario>-<digest>.json`. Returns what it wrote."""
+    """Both searched floors of `config`'s scenario (the comfort limit: the scenario's, else the schedule's day),
+    confirmed at grid fidelity when `grid`; written to `out_base/floor/<scenario>-<digest>.json`. Returns what it
+    wrote."""
     sc = config.resolve()
     schedule = run_episodes(config, rule_policy("schedule", config), [sc.evaluation_seed])[0]
+    limit = schedule.comfort_violation_pct if sc.comfort_limit_pct is None else sc.comfort_limit_pct
     result = {
         "scenario": sc.name,
         "digest": scenario_digest(config),
         "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}",
         "schedule": schedule.to_dict(),
         "unconstrained": search_floor(config, None, settings, progress),
-        "constrained": search_floor(config, schedule.comfort_violation_pct, settings, progress),
+        "constrained": search_floor(config, limit, settings, progress),
         "sbdata_version": __version__,
     }
     if grid:

@@ -26,8 +26,8 @@ from sbdata.sim.config import RewardConfig
 from sbdata.sim.inputs.clock import parse_time, utc_offset_hours
 from sbdata.sim.inputs.weather import DailyWeather, ReplayWeather, SinusoidWeather, Weather
 from sbdata.sim.physics import Physics
-from sbdata.sim.profiles import get_profile
 from sbdata.sim.plan.plan_generator import SB1Layout, generate_sb1_plan
+from sbdata.sim.profiles import get_profile
 from sbdata.sim.simulator import Building, make_building
 from sbdata.sim.thermal.zone_model import ZoneParams
 
@@ -74,6 +74,9 @@ class Scenario:
     air_bounds_k: tuple[float, float] = (285.0, 300.0)
     evaluation_seed: int = 17321  # sbsim's occupancy seed: the evaluation day's occupants
     reward_max_electricity_w: float = 160_000.0  # the reward's C2/C3 cap and scale (sbsim's 160 kW)
+    # The constrained floor's comfort limit: % of occupied zone-steps outside the comfort band; None: the schedule's
+    # on the same day (sbsim's building, where no policy can hold comfort)
+    comfort_limit_pct: float | None = None
 
     @property
     def start_utc(self) -> float:
@@ -254,23 +257,32 @@ SCENARIOS.update(_family("winter", (273.15, 283.15), "2023-01-02", 1, "winter"))
 SCENARIOS.update(_family("summer", (288.15, 293.15), "2023-07-03", 2, "summer"))
 SCENARIOS.update(_family("shoulder", (281.15, 289.15), "2023-04-03", 3, "spring"))
 
+# The realistic building's reward cap: the most it draws under a constant action is 49.5 kW (sb1-realistic-summer,
+# 292.5 K supply air, its fans at full flow beside the cooling coil; docs/calibration.md)
+REALISTIC_REWARD_CAP_W = 60_000.0
+REALISTIC_COMFORT_LIMIT_PCT = 5.0  # the realistic building can hold comfort: its floor keeps >= 95% inside the band
+
 
 def _realistic(base: Scenario) -> Scenario:
     """`base` on the realistic physics profile (`sbdata.sim.profiles`): the same days, weather and bounds, named
     `sb1-realistic-...`; node-mean zone networks with interior-mass nodes (no modes)."""
     name = base.name.replace("sb1-", "sb1-realistic-", 1)
     network = base.zone_network and base.zone_network.replace("sb1-", "sb1-realistic-", 1)
-    words = base.description.replace("SB1", "SB1 on the realistic physics (real materials, interior mass, gains, "
-                                     "sun, sized plant)", 1)
-    return base.replace(name=name, description=words, physics="realistic", zone_network=network, zone_modes=0,
-                        reward_max_electricity_w=REWARD_CAP_W)  # fmt: skip
+    words = base.description.replace(
+        "SB1", "SB1 on the realistic physics (real materials, interior mass, gains, sun, sized plant)", 1
+    )
+    return base.replace(
+        name=name, description=words, physics="realistic", zone_network=network, zone_modes=0,
+        reward_max_electricity_w=REALISTIC_REWARD_CAP_W, comfort_limit_pct=REALISTIC_COMFORT_LIMIT_PCT,
+    )  # fmt: skip
 
 
-#REALISTIC_REG
+REALISTIC_BASES = ("sb1-winter", "sb1-summer", "sb1-shoulder")  # the sbsim scenarios with a realistic twin
+SCENARIOS.update({s.name: s for s in map(_realistic, [SCENARIOS[n] for n in REALISTIC_BASES])})
 RESET_KINDS = ("operational", "conditioned")
 # Scenario settings newer than the published records, each with the value that runs what ran before it
 # existed: digests leave a setting out at that value, so they stay what they were.
-SETTINGS_ADDED_LATER = {"zone_modes": 0}
+SETTINGS_ADDED_LATER = {"zone_modes": 0, "comfort_limit_pct": None}
 
 
 HELD_OUT_SEED_BASE = 50_000  # held-out occupancy seeds are 50,000 + i; dataset recipes may not use them
@@ -299,6 +311,9 @@ def get_scenario(name: str | Scenario, **changes) -> Scenario:
         raise ScenarioError(f"unknown weather model {sc.weather_model!r}: allowed are sinusoid and daily")
     if isinstance(sc.zone_modes, bool) or not isinstance(sc.zone_modes, int) or sc.zone_modes < 0:
         raise ScenarioError(f"zone_modes must be a whole number >= 0, got {sc.zone_modes!r}")
+    limit = sc.comfort_limit_pct
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 <= limit <= 100):
+        raise ScenarioError(f"comfort_limit_pct must be a percentage in [0, 100] or None, got {limit!r}")
     if sc.run_start is not None:
         _check_run(sc)
     return sc
@@ -379,8 +394,15 @@ def build(
         params = _load_zone_params(str(path))
     reward = RewardConfig(max_electricity_rate_w=scenario.reward_max_electricity_w)
     return make_building(
-        _plan(scenario), scenario.weather(), physics or profile.physics, profile.building, fidelity=fidelity,
-        zone_params=params, reward=reward, gains=profile.gains, plant=profile.plant,
+        _plan(scenario),
+        scenario.weather(),
+        physics or profile.physics,
+        profile.building,
+        fidelity=fidelity,
+        zone_params=params,
+        reward=reward,
+        gains=profile.gains,
+        plant=profile.plant,
     )
 
 

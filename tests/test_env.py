@@ -298,18 +298,35 @@ def test_zone_fidelity_needs_a_fitted_network(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("name", sorted(SCENARIOS))
 def test_shipped_scenarios_reward_caps_are_above_what_the_building_draws(name):
-    """The most-drawing constant action (coolest water, warmest supply air: docs/calibration.md) stays
-    under the scenario's reward cap on its days, so the reward's cost term sees every watt."""
+    """The most-drawing constant action (sbsim's building: coolest water, warmest supply air; the realistic one:
+    mid supply air, its fans at full flow beside the cooling coil; docs/calibration.md) stays under the scenario's
+    reward cap on its days, so the reward's cost term sees every watt."""
     from sbdata.scenarios import get_scenario
 
     sc = get_scenario(name)
     dates = sc.sampled_dates() or None
     n = len(dates) if dates else 1
-    env = SB1VectorEnv(num_envs=n, scenario=name)
-    env.reset(seed=[17321] * n, options=None if dates is None else {"dates": dates})
+    actions = np.repeat([[-1.0, 1.0], [-1.0, 0.0]], n, axis=0)
+    env = SB1VectorEnv(num_envs=2 * n, scenario=name)
+    env.reset(seed=[17321] * 2 * n, options=None if dates is None else {"dates": dates * 2})
     most = 0.0
     for _ in range(env.core.n_steps):
-        info = env.step(np.tile([-1.0, 1.0], (n, 1)))[-1]
+        info = env.step(actions)[-1]
         most = max(most, float(info["electricity_rate_w"].max()))
     assert 0.5 * sc.reward_max_electricity_w < most < sc.reward_max_electricity_w or name == "sb1-summer"
     assert most < sc.reward_max_electricity_w
+
+
+@pytest.mark.parametrize("env_id", ["sbdata/SB1RealisticWinter-v0", "sbdata/SB1RealisticSummer-v0"])
+def test_the_realistic_ids_run_their_shipped_networks_with_interior_mass(env_id):
+    """The realistic scenarios' ids pass Gymnasium's checker on their shipped zone networks, which carry one
+    interior-mass node per air node, from shipped reset states."""
+    from sbdata.sim.thermal.zone_model import MASS_LAYER
+
+    env = gym.make(env_id)
+    check_env(env.unwrapped)
+    core = env.unwrapped.core
+    params = core.building.thermal.params
+    assert core.scenario.physics == "realistic" and core.building.terminals is not None
+    assert params.n_mass == int(np.count_nonzero(params.node_layer == MASS_LAYER)) > 0
+    assert core.scenario.comfort_limit_pct == 5.0 and core.scenario.reward_max_electricity_w == 60_000.0

@@ -271,3 +271,36 @@ def test_excitation_policies_offset_every_zone_within_their_spread_hour_by_hour(
         assert not np.array_equal(policy(t, 12)[2], off)
     again = excitation_policies(z)
     np.testing.assert_array_equal(again[1](t, 40)[2], policies[1](t, 40)[2])
+
+
+def test_a_zone_network_of_the_realistic_building_carries_its_interior_mass():
+    """With interior mass the state has one mass node per air node, coupled to that air node only; fitted on a
+    recorded day (VAV heat and gains as the heat in), the network follows the grid in closed loop."""
+    from sbdata.sim.inputs.clock import parse_time
+    from sbdata.sim.profiles import REALISTIC_BUILDING
+    from sbdata.sim.thermal.zone_model import MASS_LAYER, air_nodes
+    from sbdata.sim.zone_fit import has_mass
+
+    plan = generate_sb1_plan(scale=0.3, cell_size_m=REALISTIC_BUILDING.cell_size_m)
+    weather = SinusoidWeather(273.15, 283.15)
+    grid = make_building(plan, weather, physics="realistic")
+    assert has_mass(grid) and not has_mass(make_building(plan, weather, physics="sbsim"))
+    start = parse_time("2023-01-12T00:00", "US/Pacific")
+    data = record(grid, start, 294.0, fit_policies(), 288)
+    _, zl = cell_nodes(grid.floorplan)
+    assert data.nodes_pre.shape[-1] == len(zl) + len(air_nodes(zl[:, 1]))
+    assert np.any(data.heat_w[:, 0] != 0.0)
+    params = fit(grid, data)
+    mass = np.flatnonzero(params.node_layer == MASS_LAYER)
+    assert params.n_mass == len(mass) == len(air_nodes(zl[:, 1])) and np.all(params.node_weight[mass] == 0)
+    a = params.a.tocsr()
+    for m, air in zip(mass, air_nodes(zl[:, 1]), strict=True):  # each mass node reads its own air node only
+        assert set(a[m].indices) <= {m, air} and not params.bq[m].toarray().any()
+    model = ZoneModel.from_params(params, grid.floorplan)
+    field = np.full(grid.floorplan.shape, 294.0)
+    assert np.allclose(model.field_to_nodes(field), 294.0)  # mass at its air's temperature
+    zone = make_building(plan, weather, physics="realistic", fidelity="zone", zone_params=params)
+    run = closed_loop(zone, start, 294.0, fit_policies(), 288)
+    err = run["zone_temp"] - data.zone_post
+    assert np.sqrt((err**2).mean()) < 0.3
+    assert np.all(np.abs(run["cost_usd"] / data.cost_usd.sum(axis=0) - 1.0) < 0.1)

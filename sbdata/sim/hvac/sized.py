@@ -147,8 +147,10 @@ def vav_box(
         low = m_min * AIR_HEAT_CAPACITY * (discharge_limit(m_min, design_water, supply_k, water_k, p) - zone_k)
         m = m_min
         if need > low:  # the minimum flow at its warmest discharge is not enough: more air (dual maximum)
-            high = design_air * AIR_HEAT_CAPACITY * (
-                discharge_limit(design_air, design_water, supply_k, water_k, p) - zone_k
+            high = (
+                design_air
+                * AIR_HEAT_CAPACITY
+                * (discharge_limit(design_air, design_water, supply_k, water_k, p) - zone_k)
             )
             if high > low:
                 m = m_min + min((need - low) / (high - low), 1.0) * (design_air - m_min)
