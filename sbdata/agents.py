@@ -75,9 +75,13 @@ def _check_observation_shape(agent: str, expected: tuple, got: int, config: EnvC
         )
 
 
-def load_agent(spec: str, config: EnvConfig, n_features: int, setpoints: tuple[float, float] | None = None) -> Agent:
+def load_agent(
+    spec: str, config: EnvConfig, n_features: int, setpoints: tuple[float, float] | None = None, device: str = "cpu"
+) -> Agent:
     """The agent `spec` names (see the module docstring), checked against `n_features` observations;
-    `setpoints` (water, air K) are the "constant" policy's, and only its."""
+    `setpoints` (water, air K) are the "constant" policy's, and only its. A .d3 or .zip file's or a policy
+    folder's networks run on torch `device` (a resolved one: `sbdata.device.resolve_device`); the built-in
+    policies on the CPU, as their datasets were recorded."""
     path = Path(spec)
     if spec == "constant" and (setpoints is None or None in setpoints):
         raise AgentError("policy 'constant' needs both of its setpoints: --water K --air K")
@@ -86,11 +90,11 @@ def load_agent(spec: str, config: EnvConfig, n_features: int, setpoints: tuple[f
     if spec in POLICIES:
         return _rule(spec, config, setpoints)
     if path.suffix == ".d3":
-        return _d3rlpy(spec, _existing(path), config, n_features)
+        return _d3rlpy(spec, _existing(path), config, n_features, device)
     if path.suffix == ".zip":
-        return _sb3(spec, _existing(path), config, n_features)
+        return _sb3(spec, _existing(path), config, n_features, device)
     if path.is_dir() or (policy_dir() / spec / "card.json").is_file():
-        return _policy_dir(spec, path if path.is_dir() else policy_dir() / spec, config, n_features)
+        return _policy_dir(spec, path if path.is_dir() else policy_dir() / spec, config, n_features, device)
     if ":" in spec:
         return _callable(spec)
     if path.exists():
@@ -131,12 +135,12 @@ def _rule(name: str, config: EnvConfig, setpoints: tuple[float, float] | None = 
     return Agent(spec=name, kind="rule", name=name, path=None, sha256=None, act=rule_policy(name, config))
 
 
-def _d3rlpy(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
+def _d3rlpy(spec: str, path: Path, config: EnvConfig, n_features: int, device: str = "cpu") -> Agent:
     from sbdata.d3rlpy_support import import_d3rlpy
 
     d3rlpy = import_d3rlpy()
     try:
-        algo = d3rlpy.load_learnable(str(path), device="cpu")
+        algo = d3rlpy.load_learnable(str(path), device=device)
     except Exception as exc:  # a pickle that is not a d3rlpy learnable can fail in many ways
         raise AgentError(f"{path} is not a d3rlpy policy file ({type(exc).__name__}: {exc})") from exc
     if not hasattr(algo, "predict") or algo.impl is None:
@@ -154,7 +158,7 @@ def _d3rlpy(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
     )
 
 
-def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
+def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int, device: str = "cpu") -> Agent:
     from sbdata.d3rlpy_support import import_gym_quietly
 
     import_gym_quietly()  # stable-baselines3 imports gym 0.26 when it is installed
@@ -165,7 +169,7 @@ def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
     if not zipfile.is_zipfile(path):
         raise AgentError(f"{path} is not a stable-baselines3 file (not a zip archive)")
     try:
-        data, params, _ = load_from_zip_file(path, device="cpu")
+        data, params, _ = load_from_zip_file(path, device=device)
         policy_class = data["policy_class"]
         policy = policy_class(
             observation_space=data["observation_space"],
@@ -174,6 +178,7 @@ def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
             **data.get("policy_kwargs", {}),
         )
         policy.load_state_dict(params["policy"])
+        policy.to(device)
     except Exception as exc:  # a zip that is not an SB3 model can fail in many ways
         raise AgentError(f"{path} is not a stable-baselines3 model file ({type(exc).__name__}: {exc})") from exc
     policy.set_training_mode(False)
@@ -192,10 +197,10 @@ def _sb3(spec: str, path: Path, config: EnvConfig, n_features: int) -> Agent:
     )
 
 
-def _policy_dir(spec: str, folder: Path, config: EnvConfig, n_features: int) -> Agent:
+def _policy_dir(spec: str, folder: Path, config: EnvConfig, n_features: int, device: str = "cpu") -> Agent:
     try:
         card, checkpoint = read_card(folder)
-        algo = load_checkpoint(folder)
+        algo = load_checkpoint(folder, device)
     except PolicyError as exc:
         raise AgentError(str(exc)) from exc
     _check_observation_shape(str(folder), algo.impl.observation_shape, n_features, config)

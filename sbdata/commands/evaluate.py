@@ -9,6 +9,7 @@ from pathlib import Path
 
 from sbdata.argtypes import HelpFormatter, number, positive_int
 from sbdata.commands.env_args import add_env_arguments, env_config
+from sbdata.device import DEVICE_HELP, device_argument, resolve_device
 
 
 def add_parser(commands) -> None:
@@ -38,6 +39,12 @@ def add_parser(commands) -> None:
         "--out", metavar="RECORD.json", help="where to write the record (default: runs/evaluate/<run id>.json)"
     )
     ev.add_argument("--json", action="store_true", help="print the record as JSON")
+    ev.add_argument(
+        "--device",
+        type=device_argument,
+        default="cpu",
+        help=f"{DEVICE_HELP} (a file's or a policy folder's networks; the built-in policies run on the CPU)",
+    )
     ev.set_defaults(run=run)
 
 
@@ -60,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"cannot write --out {args.out!r}: its directory does not exist")
     n_features = EnvCore(config, batch=1).observation_space.shape[0]
     setpoints = None if args.water is None and args.air is None else (args.water, args.air)
-    agent = load_agent(args.policy, config, n_features, setpoints)
+    agent = load_agent(args.policy, config, n_features, setpoints, resolve_device(args.device))
     if args.name:
         agent.name = args.name
     record = evaluate_agent(agent, config, args.held_out, progress=sys.stderr.isatty())

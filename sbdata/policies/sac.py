@@ -61,8 +61,9 @@ def read_card(name: str | Path) -> tuple[dict, Path]:
     return card, checkpoint
 
 
-def load_checkpoint(name: str | Path = DEFAULT_SAC):
-    """The d3rlpy algorithm of policy `name`, after its file matched the sha256 on its card."""
+def load_checkpoint(name: str | Path = DEFAULT_SAC, device: str = "cpu"):
+    """The d3rlpy algorithm of policy `name` on torch `device` (a resolved one), after its file matched the
+    sha256 on its card."""
     card, checkpoint = read_card(name)
     if not checkpoint.exists():
         raise PolicyError(f"policy {name}: checkpoint {checkpoint} is missing")
@@ -74,7 +75,7 @@ def load_checkpoint(name: str | Path = DEFAULT_SAC):
         )
     from sbdata.d3rlpy_support import import_d3rlpy
 
-    return import_d3rlpy().load_learnable(str(checkpoint), device="cpu")
+    return import_d3rlpy().load_learnable(str(checkpoint), device=device)
 
 
 def sac_policy(name: str = DEFAULT_SAC, stochastic: bool = False, seed: int = 0) -> Policy:

@@ -7,6 +7,7 @@ import json
 
 from sbdata.argtypes import HelpFormatter, number, positive_int, seed
 from sbdata.commands.env_args import add_env_arguments
+from sbdata.device import DEVICE_HELP, device_argument
 from sbdata.methods import ALGORITHMS
 from sbdata.train.offline import OfflineTrainConfig, train_offline
 from sbdata.train.online import SACTrainConfig, train_sac
@@ -72,6 +73,7 @@ def add_parser(commands) -> None:
         )
         p.add_argument("--seed", type=seed, default=0, help="seed of every random draw (0 to 2**32 - 1)")
         p.add_argument("--batch-size", type=positive_int, default=256)
+        p.add_argument("--device", type=device_argument, default="cpu", help=DEVICE_HELP)
         p.add_argument("--eval-every", type=positive_int, default=5 if name == "sac" else 1000)
         if name == "sac":
             p.add_argument(
@@ -112,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint_every=args.checkpoint_every,
             **common,
         )
-        summary = train_sac(cfg, args.run_dir, progress=True)
+        summary = train_sac(cfg, args.run_dir, progress=True, device=args.device)
         if args.publish:
             from sbdata.policies.sac import publish
 
@@ -121,6 +123,6 @@ def run(args: argparse.Namespace) -> int:
         cfg = OfflineTrainConfig(
             algorithm=args.algorithm, dataset=args.dataset, total_transitions=args.total, updates=args.updates, **common
         )
-        summary = train_offline(cfg, args.run_dir, progress=True)
+        summary = train_offline(cfg, args.run_dir, progress=True, device=args.device)
     print(json.dumps(summary, indent=2))
     return 0

@@ -16,6 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.device import describe, resolve_device
 from sbdata.machine import machine
 from sbdata.methods import ALGORITHMS
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -67,7 +68,8 @@ class OfflineTrainConfig:
         return effective_gamma(self.gamma, self.env_discount)
 
 
-def build_algo(cfg: OfflineTrainConfig):
+def build_algo(cfg: OfflineTrainConfig, device: str = "cpu"):
+    """d3rlpy's algorithm for `cfg` on `device` (a resolved one: `sbdata.device.resolve_device`), not built yet."""
     d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
     from d3rlpy.preprocessing import StandardObservationScaler
@@ -81,14 +83,14 @@ def build_algo(cfg: OfflineTrainConfig):
         observation_scaler=StandardObservationScaler(),
     )
     if cfg.algorithm == "cql":
-        return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device="cpu")
+        return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device=device)
     if cfg.algorithm == "iql":
-        return d3rlpy.algos.IQLConfig(**common, value_encoder_factory=enc).create(device="cpu")
+        return d3rlpy.algos.IQLConfig(**common, value_encoder_factory=enc).create(device=device)
     if cfg.algorithm == "td3bc":
-        return d3rlpy.algos.TD3PlusBCConfig(**common).create(device="cpu")
+        return d3rlpy.algos.TD3PlusBCConfig(**common).create(device=device)
     return d3rlpy.algos.BCConfig(
         batch_size=cfg.batch_size, encoder_factory=enc, observation_scaler=StandardObservationScaler()
-    ).create(device="cpu")
+    ).create(device=device)
 
 
 def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
@@ -104,20 +106,21 @@ def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
     return buffer, {s.dataset_id: s.transitions for s in sources}
 
 
-def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
-    """Train in `run_dir`; returns the summary (also written to summary.json).
+def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False, device: str = "cpu") -> dict:
+    """Train in `run_dir` on torch `device` (`sbdata.device`); returns the summary (also written to summary.json).
 
-    Everything (env keywords, dataset mix, datasets) is checked before the run directory is written;
+    Everything (env keywords, dataset mix, datasets, the device) is checked before the run directory is written;
     missing datasets are generated from their recipes. Offline runs keep no checkpoint: a rerun
     starts again from update 0.
     """
     d3rlpy = import_d3rlpy()
+    device = resolve_device(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     scenario = env_cfg.resolve()
     buffer, counts = dataset_buffer(cfg, progress=progress)
     d3rlpy.seed(cfg.seed)
-    algo = build_algo(cfg)
+    algo = build_algo(cfg, device)
     from d3rlpy.algos.utility import build_scalers_with_transition_picker
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
@@ -182,6 +185,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
+        "device": describe(device),
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
         "machine": machine(),

@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy
+from sbdata.device import describe, resolve_device
 from sbdata.env import SB1Env
 from sbdata.machine import machine
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -99,7 +100,8 @@ class SACTrainConfig:
         return effective_gamma(self.gamma, self.env_discount)
 
 
-def _build_sac(cfg: SACTrainConfig, env):
+def _build_sac(cfg: SACTrainConfig, env, device: str = "cpu"):
+    """d3rlpy's SAC for `cfg`, built for `env`'s spaces on `device` (a resolved one: `sbdata.device.resolve_device`)."""
     d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
 
@@ -115,7 +117,7 @@ def _build_sac(cfg: SACTrainConfig, env):
         n_critics=2,
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
-    ).create(device="cpu")
+    ).create(device=device)
     sac.build_with_env(env)
     return sac
 
@@ -269,16 +271,22 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
 
 
 def train_sac(
-    cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False, on_checkpoint: Callable[[int], None] | None = None
+    cfg: SACTrainConfig,
+    run_dir: str | Path,
+    progress: bool = False,
+    on_checkpoint: Callable[[int], None] | None = None,
+    device: str = "cpu",
 ) -> dict:
-    """Train (or resume) SAC in `run_dir`; returns the summary (also written to summary.json).
+    """Train (or resume) SAC in `run_dir` on torch `device` (`sbdata.device`); returns the summary (also written
+    to summary.json).
 
-    Everything (env keywords, buffer mix, datasets) is checked before the run directory is written.
+    Everything (env keywords, buffer mix, datasets, the device) is checked before the run directory is written.
     Ctrl-C stops at once; the run resumes from its last checkpoint when the command is rerun.
     `on_checkpoint(iteration)` is called after each checkpoint written during the iterations, with the
     run directory whole (a study's Ray task copies it to the driver from there).
     """
     d3rlpy = import_d3rlpy()
+    device = resolve_device(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     config = {
@@ -290,7 +298,7 @@ def train_sac(
     scenario = env_cfg.resolve()
     env = SB1Env(scenario=cfg.scenario, **cfg.env)
     d3rlpy.seed(cfg.seed)
-    sac = _build_sac(cfg, env)
+    sac = _build_sac(cfg, env, device)
     buffer, counts = initial_buffer(cfg, env, progress=progress)
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
@@ -382,6 +390,7 @@ def train_sac(
         "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
+        "device": describe(device),
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
         "machine": machine(),

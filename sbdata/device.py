@@ -1,0 +1,86 @@
+"""The torch device a trainer or an evaluation runs on: `--device` of `sbdata train`, `sbdata evaluate` and
+`sbdata study run`, and a study spec's `device`.
+
+cpu; cuda (the first GPU); cuda:N; or auto (the first GPU when torch sees one, else the CPU). A value is checked
+where it is read (`check_device`: an error naming it) and resolved where a run starts (`resolve_device`), so a
+spec written on a laptop can run on a GPU machine. d3rlpy gets "cpu" or "cuda:N", never a bare "cuda": its
+checkpoint loader maps storages by splitting the device name at ":" and fails on one without an index.
+
+The device is not part of a run's identity (its config.json, a study's run ids): a run started on the CPU may be
+resumed on a GPU and the other way round; its summary records the device of the process that finished it.
+Numbers from a GPU are not bit-identical to the CPU's (other kernels, other reduction orders).
+
+This module sits outside `sbdata.train` and imports torch only inside its functions: `sbdata evaluate` and the
+study commands read `--device` without loading the trainers (`tests/test_layout.py`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+DEVICES = "cpu, cuda, cuda:N or auto"
+_CUDA_INDEX = re.compile(r"cuda:([0-9]+)")
+DEVICE_HELP = (
+    "torch device: cpu (the default), cuda (the first GPU), cuda:N, or auto (a GPU when torch finds one, else "
+    "the CPU); not part of a run's identity, so a run resumes on any device"
+)
+
+
+class DeviceError(ValueError):
+    """A device value that is not one of `DEVICES`, or a GPU that torch cannot see; the message names it."""
+
+
+def check_device(value) -> str:
+    """`value` if it is one of `DEVICES` (cuda:N with its index written plainly: cuda:01 is cuda:1)."""
+    if isinstance(value, str):
+        if value in ("cpu", "cuda", "auto"):
+            return value
+        match = _CUDA_INDEX.fullmatch(value)
+        if match:
+            return f"cuda:{int(match.group(1))}"
+    raise DeviceError(f"device must be {DEVICES}, got {value!r}")
+
+
+def wants_gpu(value: str) -> bool:
+    """Whether a checked device value names a GPU (auto does not: it takes one only where it finds one)."""
+    return check_device(value).startswith("cuda")
+
+
+def resolve_device(value: str) -> str:
+    """The torch device for `value`: "cpu" or "cuda:N". A GPU that torch cannot see is a `DeviceError`."""
+    value = check_device(value)
+    if value == "cpu":
+        return "cpu"
+    import torch
+
+    available = torch.cuda.is_available()
+    if value == "auto":
+        return "cuda:0" if available else "cpu"
+    index = 0 if value == "cuda" else int(value.split(":")[1])
+    if not available:
+        build = "a CPU-only build" if torch.version.cuda is None else f"built for CUDA {torch.version.cuda}"
+        raise DeviceError(
+            f"device {value!r}: torch {torch.__version__} ({build}) finds no CUDA GPU here; use cpu or auto"
+        )
+    count = torch.cuda.device_count()
+    if index >= count:
+        raise DeviceError(f"device {value!r}: torch sees {count} CUDA GPU(s) here, cuda:0 to cuda:{count - 1}")
+    return f"cuda:{index}"
+
+
+def describe(device: str) -> str:
+    """A resolved device with the GPU's name, for a run's summary: "cpu", or e.g. "cuda:0 (NVIDIA H100 80GB HBM3)"."""
+    if not device.startswith("cuda"):
+        return device
+    import torch
+
+    return f"{device} ({torch.cuda.get_device_name(int(device.split(':')[1]))})"
+
+
+def device_argument(text: str) -> str:
+    """argparse type of `--device`: the checked value, or the one-line error naming it."""
+    try:
+        return check_device(text)
+    except DeviceError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None

@@ -1,0 +1,174 @@
+"""`--device`: checked values, resolution, and the path from each command to d3rlpy's `create(device=...)` (and
+`load_learnable`), tested on the CPU, with torch's CUDA queries stubbed where a GPU is named."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from sbdata.cli import main
+from sbdata.device import DeviceError, check_device, resolve_device
+
+from .conftest import TINY
+
+TINY_FLAGS = ["--plan-scale", "0.15", "--uncalibrated"]
+
+
+class Reached(Exception):
+    """Raised by a spy once d3rlpy received its device: the run goes no further (no GPU work on a CPU machine)."""
+
+
+@pytest.fixture()
+def two_gpus(monkeypatch):
+    """torch as it answers on a machine with two CUDA GPUs (nothing is ever run on them)."""
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+
+
+@pytest.fixture()
+def no_gpu(monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+
+
+def spy_create(monkeypatch, config_class: str) -> list:
+    """Replace d3rlpy's `<config_class>.create` with a spy that records its device and stops the run."""
+    import d3rlpy
+
+    seen = []
+
+    def create(self, device=False, enable_ddp=False):
+        seen.append(device)
+        raise Reached(device)
+
+    monkeypatch.setattr(getattr(d3rlpy.algos, config_class), "create", create)
+    return seen
+
+
+@pytest.mark.parametrize(
+    ("value", "checked"), [("cpu", "cpu"), ("cuda", "cuda"), ("cuda:0", "cuda:0"), ("cuda:12", "cuda:12"),
+                           ("cuda:01", "cuda:1"), ("auto", "auto")],
+)  # fmt: skip
+def test_device_values_that_are_accepted(value, checked):
+    assert check_device(value) == checked
+
+
+@pytest.mark.parametrize("value", ["gpu", "cuda:x", "cuda:", "CUDA", "cuda:-1", "cuda:1.0", " cpu", "", "mps", 0, None])
+def test_a_bad_device_is_one_line_naming_it(value):
+    with pytest.raises(DeviceError, match=f"device must be cpu, cuda, cuda:N or auto, got {value!r}$") as e:
+        check_device(value)
+    assert "\n" not in str(e.value)
+
+
+def test_auto_is_the_cpu_without_cuda_and_a_named_gpu_is_an_error(no_gpu):
+    assert resolve_device("auto") == "cpu" and resolve_device("cpu") == "cpu"
+    for value in ("cuda", "cuda:1"):
+        with pytest.raises(DeviceError, match=f"device '{value}': torch .* finds no CUDA GPU here; use cpu or auto"):
+            resolve_device(value)
+
+
+def test_gpus_resolve_to_an_indexed_device(two_gpus):
+    """d3rlpy gets cuda:N, never a bare cuda: its checkpoint loader splits the name at ':'."""
+    assert resolve_device("auto") == "cuda:0" and resolve_device("cuda") == "cuda:0"
+    assert resolve_device("cuda:1") == "cuda:1"
+    with pytest.raises(DeviceError, match=r"device 'cuda:2': torch sees 2 CUDA GPU\(s\) here, cuda:0 to cuda:1"):
+        resolve_device("cuda:2")
+
+
+def test_without_cuda_this_machine_really_resolves_auto_to_the_cpu():
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA GPU")
+    assert resolve_device("auto") == "cpu"
+
+
+def test_sbdata_train_sac_passes_the_device_to_d3rlpy(tiny_env, two_gpus, monkeypatch, tmp_path):
+    seen = spy_create(monkeypatch, "SACConfig")
+    with pytest.raises(Reached):
+        main(["train", "sac", "--run-dir", str(tmp_path / "sac"), *TINY_FLAGS, "--device", "cuda:1"])
+    assert seen == ["cuda:1"]
+    with pytest.raises(Reached):
+        main(["train", "sac", "--run-dir", str(tmp_path / "sac"), *TINY_FLAGS, "--device", "cuda"])
+    assert seen[-1] == "cuda:0"
+    assert not (tmp_path / "sac").exists(), "the device is checked before the run directory is written"
+
+
+@pytest.mark.parametrize(("algorithm", "config_class"), [("cql", "CQLConfig"), ("iql", "IQLConfig"),
+                                                         ("td3bc", "TD3PlusBCConfig"), ("bc", "BCConfig")])  # fmt: skip
+def test_sbdata_train_offline_passes_the_device_to_d3rlpy(
+    algorithm, config_class, tiny_datasets, two_gpus, monkeypatch, tmp_path
+):
+    seen = spy_create(monkeypatch, config_class)
+    argv = ["train", algorithm, "--run-dir", str(tmp_path / algorithm), *TINY_FLAGS, "--dataset", "schedule:100"]
+    with pytest.raises(Reached):
+        main([*argv, "--device", "cuda:1"])
+    assert seen == ["cuda:1"]
+
+
+def test_a_gpu_torch_cannot_see_stops_a_run_before_its_directory_is_written(tiny_datasets, no_gpu, tmp_path, capsys):
+    argv = ["train", "bc", "--run-dir", str(tmp_path / "bc"), *TINY_FLAGS, "--dataset", "schedule:100"]
+    with pytest.raises(SystemExit) as e:
+        main([*argv, "--device", "cuda"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "device 'cuda': torch" in err
+    assert not (tmp_path / "bc").exists()
+
+
+def test_the_cpu_paths_train_and_record_their_device(tiny_datasets, no_gpu, tmp_path, capsys):
+    from sbdata.train.offline import OfflineTrainConfig, train_offline
+
+    cfg = OfflineTrainConfig(algorithm="bc", env=TINY, dataset="schedule:100", updates=2, eval_every=2, batch_size=16,
+                             hidden_units=(8,))  # fmt: skip
+    assert train_offline(cfg, tmp_path / "auto", device="auto")["device"] == "cpu"
+    argv = ["train", "bc", "--run-dir", str(tmp_path / "cli"), *TINY_FLAGS, "--dataset", "schedule:100"]
+    assert main([*argv, "--updates", "2", "--eval-every", "2", "--batch-size", "16", "--device", "cpu"]) == 0
+    assert json.loads((tmp_path / "cli" / "summary.json").read_text())["device"] == "cpu"
+    assert "device" not in json.loads((tmp_path / "cli" / "config.json").read_text()), "not part of the run's identity"
+
+
+def test_a_bad_device_on_the_command_line_is_one_line_naming_it(tmp_path, capsys):
+    for argv in (
+        ["train", "sac", "--run-dir", str(tmp_path / "r"), "--device", "gpu"],
+        ["evaluate", "schedule", "--device", "gpu"],
+    ):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+        assert "argument --device: device must be cpu, cuda, cuda:N or auto, got 'gpu'" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+def test_sbdata_evaluate_loads_a_file_on_the_device(tiny_env, two_gpus, monkeypatch, tmp_path, capsys):
+    import d3rlpy
+
+    seen = []
+
+    def load_learnable(fname, device=None):
+        seen.append(device)
+        raise Reached(device)
+
+    monkeypatch.setattr(d3rlpy, "load_learnable", load_learnable)
+    (tmp_path / "agent.d3").write_bytes(b"not reached")
+    with pytest.raises(SystemExit):  # the spy's stop is reported as an unloadable file
+        main(["evaluate", str(tmp_path / "agent.d3"), *TINY_FLAGS, "--device", "cuda:1"])
+    assert seen == ["cuda:1"] and "Reached" in capsys.readouterr().err
+
+
+def test_a_policy_folder_loads_on_the_device(two_gpus, monkeypatch):
+    """The shipped SAC policy folder: its card is checked, then d3rlpy loads the checkpoint on the device."""
+    import d3rlpy
+
+    from sbdata.agents import load_agent
+    from sbdata.env import make_config
+    from sbdata.policies.sac import DEFAULT_SAC, policy_dir
+
+    seen = []
+
+    def load_learnable(fname, device=None):
+        seen.append(device)
+        raise Reached(device)
+
+    monkeypatch.setattr(d3rlpy, "load_learnable", load_learnable)
+    with pytest.raises(Reached):
+        load_agent(str(policy_dir() / DEFAULT_SAC), make_config(scenario="sb1-summer"), 53, device="cuda:1")
+    assert seen == ["cuda:1"]
