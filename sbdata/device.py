@@ -84,3 +84,13 @@ def device_argument(text: str) -> str:
         return check_device(text)
     except DeviceError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def ray_gpus(device: str, cluster_gpus: float) -> tuple[int, str]:
+    """What a Ray task of a run on `device` asks for, and the device it trains on: one GPU and "cuda" (the GPU Ray
+    assigns the task, which it sees as its first) for cuda or cuda:N, and for auto on a cluster with GPUs
+    (`cluster_gpus`, Ray's count); no GPU and the CPU otherwise."""
+    device = check_device(device)
+    if wants_gpu(device) or (device == "auto" and cluster_gpus > 0):
+        return 1, "cuda"
+    return 0, "cpu"

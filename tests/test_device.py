@@ -1,17 +1,21 @@
-"""`--device`: checked values, resolution, and the path from each command to d3rlpy's `create(device=...)` (and
-`load_learnable`), tested on the CPU, with torch's CUDA queries stubbed where a GPU is named."""
+"""`--device` and a spec's `device`: checked values, resolution, and the path from each command to d3rlpy's
+`create(device=...)` (and `load_learnable`), and from a study to its workers and Ray tasks, tested on the CPU, with
+torch's CUDA queries stubbed where a GPU is named."""
 
 from __future__ import annotations
 
 import json
+import sys
+import types
 
 import pytest
 import torch
 
 from sbdata.cli import main
-from sbdata.device import DeviceError, check_device, resolve_device
+from sbdata.device import DeviceError, check_device, ray_gpus, resolve_device
 
 from .conftest import TINY
+from .test_study import TINY_SPEC, write
 
 TINY_FLAGS = ["--plan-scale", "0.15", "--uncalibrated"]
 
@@ -130,6 +134,7 @@ def test_a_bad_device_on_the_command_line_is_one_line_naming_it(tmp_path, capsys
     for argv in (
         ["train", "sac", "--run-dir", str(tmp_path / "r"), "--device", "gpu"],
         ["evaluate", "schedule", "--device", "gpu"],
+        ["study", "run", "eval/smoke.toml", "--device", "gpu"],
     ):
         with pytest.raises(SystemExit) as e:
             main(argv)
@@ -172,3 +177,98 @@ def test_a_policy_folder_loads_on_the_device(two_gpus, monkeypatch):
     with pytest.raises(Reached):
         load_agent(str(policy_dir() / DEFAULT_SAC), make_config(scenario="sb1-summer"), 53, device="cuda:1")
     assert seen == ["cuda:1"]
+
+
+def test_a_spec_device_is_checked_and_reaches_the_workers_trainer(tiny_datasets, no_gpu, monkeypatch, tmp_path):
+    from sbdata.study import runner
+    from sbdata.study.spec import StudySpecError, read_spec
+    from sbdata.train import offline
+
+    with pytest.raises(StudySpecError, match="device must be cpu, cuda, cuda:N or auto, got 'gpu'"):
+        read_spec(write(tmp_path, 'device = "gpu"\n' + TINY_SPEC))
+    spec = read_spec(write(tmp_path, 'device = "cuda:1"\n' + TINY_SPEC))
+    assert spec.device == "cuda:1" and read_spec(write(tmp_path, TINY_SPEC, "b.toml")).device == "cpu"
+    assert [r.run_id for r in spec.runs()] == [r.run_id for r in read_spec(tmp_path / "b.toml").runs()], "not in ids"
+    # a local study on a machine without the GPU it names stops before it writes anything
+    with pytest.raises(DeviceError, match="device 'cuda:1'"):
+        runner.run_study(tmp_path / "spec.toml", tmp_path / "out", progress=False)
+    with pytest.raises(DeviceError, match="device 'cuda'"):  # --device overrides the spec's
+        runner.run_study(tmp_path / "b.toml", tmp_path / "out", progress=False, device="cuda")
+    assert not (tmp_path / "out").exists()
+    # in a worker, the run's trainer gets the device
+    seen = []
+
+    def train(cfg, run_dir, progress=False, device="cpu"):
+        seen.append(device)
+        raise Reached(device)
+
+    monkeypatch.setattr(offline, "train_offline", train)
+    bc = next(r for r in spec.runs() if r.algorithm == "bc")
+    result = runner._guarded(bc.to_dict(), str(tmp_path / "out"), "cuda:1")
+    assert seen == ["cuda:1"] and result["status"] == "failed" and "Reached" in result["error"]
+
+
+def test_sbdata_study_run_device_stops_a_study_on_a_machine_without_that_gpu(tiny_datasets, no_gpu, tmp_path, capsys):
+    spec, out = write(tmp_path, TINY_SPEC), tmp_path / "out"
+    with pytest.raises(SystemExit) as e:
+        main(["study", "run", str(spec), "--out", str(out), "--quiet", "--device", "cuda"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "device 'cuda': torch" in err and not out.exists()
+
+
+def fake_ray(monkeypatch, resources: dict) -> list:
+    """A Ray whose tasks return at once a failed result naming the device they were sent; the resources each
+    task asked for go into the returned list."""
+    asked = []
+
+    class Task:
+        def __init__(self, fn, resources):
+            asked.append(resources)
+
+        def remote(self, run_dict, files, device="cpu"):
+            return iter([{"result": {"run": run_dict, "status": "failed", "error": f"trained on {device}"}}])
+
+    ray = types.SimpleNamespace(
+        is_initialized=lambda: True,
+        cluster_resources=lambda: dict(resources),
+        remote=lambda **resources: lambda fn: Task(fn, resources),
+        wait=lambda refs, num_returns, timeout: (refs[:1], refs[1:]),
+        get=lambda item: item,
+        cancel=lambda ref, force: None,
+        exceptions=types.SimpleNamespace(RayError=RuntimeError),
+    )
+    monkeypatch.setitem(sys.modules, "ray", ray)
+    return asked
+
+
+def test_ray_tasks_ask_for_a_gpu_when_a_run_needs_one(tmp_path, monkeypatch):
+    assert ray_gpus("cuda:1", 0) == (1, "cuda") and ray_gpus("cuda", 4) == (1, "cuda")
+    assert ray_gpus("auto", 2) == (1, "cuda") and ray_gpus("auto", 0) == (0, "cpu") and ray_gpus("cpu", 8) == (0, "cpu")
+    from sbdata.study.ray_backend import _slots, execute_ray
+    from sbdata.study.spec import RunSpec
+
+    asked = fake_ray(monkeypatch, {"CPU": 4.0, "GPU": 1.0})
+    runs = [RunSpec("bc", "bc", "sb1-summer", seed) for seed in (0, 1)]
+    for device, gpus, task_device in (("cuda:1", 1, "cuda"), ("auto", 1, "cuda"), ("cpu", 0, "cpu")):
+        results = list(execute_ray(runs, tmp_path, 1, None, device))
+        assert asked[-1] == {"num_cpus": 1, "num_gpus": gpus, "max_retries": 0}
+        assert [(run, r["error"]) for run, r in results] == [(run, f"trained on {task_device}") for run in runs]
+    assert _slots({"CPU": 4.0, "GPU": 1.0}, 1, "cuda") == 1 and _slots({"CPU": 4.0, "GPU": 1.0}, 0, "cpu") == 4
+    fake_ray(monkeypatch, {"CPU": 4.0})
+    with pytest.raises(DeviceError, match="device 'cuda': the Ray cluster has no GPU; use cpu or auto"):
+        list(execute_ray(runs, tmp_path, 1, None, "cuda"))
+
+
+def test_a_ray_task_trains_its_run_on_the_device_it_was_sent(monkeypatch):
+    from sbdata.study import ray_backend
+    from sbdata.study.spec import RunSpec
+
+    seen = []
+
+    def train_run(run_dict, run_dir, on_checkpoint=None, device="cpu"):
+        seen.append(device)
+        raise Reached(device)
+
+    monkeypatch.setattr(ray_backend, "train_run", train_run)
+    items = list(ray_backend.train_remote(RunSpec("bc", "bc", "sb1-summer", 0).to_dict(), {}, "cuda"))
+    assert seen == ["cuda"] and items[-1]["result"]["status"] == "failed" and "Reached" in items[-1]["result"]["error"]

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from sbdata.argtypes import positive_int
+from sbdata.device import DEVICE_HELP, device_argument
 from sbdata.jsonfiles import directory_problem
 
 
@@ -30,6 +31,9 @@ def add_parser(commands) -> None:
     run_parser.add_argument("--backend", choices=("local", "ray"), default="local")
     run_parser.add_argument("--ray-address", help="an existing Ray cluster (default: start a local one)")
     run_parser.add_argument("--report", metavar="DIR", help="also write the leaderboard and figures to DIR when done")
+    run_parser.add_argument(
+        "--device", type=device_argument, help=f"{DEVICE_HELP}; default: the spec's device key, else cpu"
+    )
     run_parser.add_argument(
         "--methods",
         type=lambda text: [m for m in text.split(",") if m],
@@ -74,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
             methods=args.methods,
             amend=args.amend,
             scenarios=args.scenarios,
+            device=args.device,
         )
         print(json.dumps(result, indent=2))
         for run_id in result["busy"]:

@@ -8,6 +8,9 @@ the checkpoint with the metrics and config (`transfer.resume_files`), and last t
 files (config, reference days, metrics, summary, the final policy). The driver writes each under
 `<out>/runs/<id>/` and the record in `<out>/records/`, so a study stopped any time resumes from what
 `--out` holds, under a new driver or on another cluster; a finished run keeps no checkpoint there.
+
+A task asks Ray for one CPU, and for one GPU too when the study's device names one (cuda, cuda:N, or auto on a
+cluster with GPUs: `sbdata.device.ray_gpus`); it trains on the GPU Ray gives it, which it sees as cuda:0.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from contextlib import ExitStack
 from pathlib import Path
 
 import sbdata
+from sbdata.device import DeviceError, ray_gpus
 from sbdata.jsonfiles import write_json
 from sbdata.study.runs import claim, run_datasets, train_run
 from sbdata.study.spec import RunSpec, StudySpecError
@@ -30,11 +34,14 @@ from sbdata.study.transfer import pack, remove_checkpoints, resume_files, unpack
 WAIT_S = 2.0  # the longest the driver waits on its tasks before it looks for free CPUs again
 
 
-def execute_ray(runs: list[RunSpec], out: Path, workers: int, ray_address: str | None) -> Iterator[tuple]:
+def execute_ray(
+    runs: list[RunSpec], out: Path, workers: int, ray_address: str | None, device: str = "cpu"
+) -> Iterator[tuple]:
     """(run, result) pairs as each run finishes (its files and record already written under `out`), or is found
     claimed by another runner or finished by one ("busy"). As many runs are claimed and sent as the cluster has
-    CPUs (one each), the rest when those finish. Without `ray_address`, a local Ray of `workers` CPUs is started
-    and stopped again. Ctrl-C (or any error here) cancels every running task at once."""
+    CPUs (one each; on a GPU `device`, no more than it has GPUs), the rest when those finish. Without
+    `ray_address`, a local Ray of `workers` CPUs is started and stopped again. Ctrl-C (or any error here) cancels
+    every running task at once."""
     try:
         import ray
     except ImportError as exc:
@@ -45,14 +52,16 @@ def execute_ray(runs: list[RunSpec], out: Path, workers: int, ray_address: str |
         if started:  # in here: a Ctrl-C while Ray starts shuts down what it started
             local = {} if ray_address else {"num_cpus": workers, "_node_ip_address": "127.0.0.1"}  # one on loopback
             ray.init(address=ray_address, include_dashboard=False, **local)
-        task = ray.remote(num_cpus=1, max_retries=0)(train_remote)  # a failed run is retried by the runner, resumed
+        gpus, task_device = ray_gpus(device, ray.cluster_resources().get("GPU", 0))
+        # a failed run is retried by the runner, resumed
+        task = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=0)(train_remote)
         while todo or running:
-            while todo and len(running) < max(1, int(ray.cluster_resources().get("CPU", 1))):
+            while todo and len(running) < _slots(ray.cluster_resources(), gpus, device):
                 run, held = todo.pop(0), ExitStack()
                 try:
                     mine = held.enter_context(claim(out / "runs" / f"{run.run_id}.claim")) and not _finished(out, run)
                     if mine:
-                        running[task.remote(run.to_dict(), pack(out / "runs" / run.run_id))] = (run, held)
+                        running[task.remote(run.to_dict(), pack(out / "runs" / run.run_id), task_device)] = (run, held)
                 except BaseException:
                     held.close()
                     raise
@@ -76,6 +85,16 @@ def execute_ray(runs: list[RunSpec], out: Path, workers: int, ray_address: str |
             held.close()
         if started:
             ray.shutdown()
+
+
+def _slots(resources: dict, gpus: int, device: str) -> int:
+    """How many runs the cluster trains at once: one a CPU, and with GPU tasks no more than its GPUs."""
+    slots = max(1, int(resources.get("CPU", 1)))
+    if not gpus:
+        return slots
+    if int(resources.get("GPU", 0)) < 1:
+        raise DeviceError(f"device {device!r}: the Ray cluster has no GPU; use cpu or auto")
+    return min(slots, int(resources["GPU"]))
 
 
 def _finished(out: Path, run: RunSpec) -> bool:
@@ -112,10 +131,11 @@ def _failed(run: RunSpec, why: str) -> dict:
     return {"run": run.to_dict(), "status": "failed", "error": f"the run did not finish: {why}"}
 
 
-def train_remote(run_dict: dict, files: dict[str, bytes]) -> Iterator[dict]:
-    """The Ray task: train the run in a scratch folder holding `files`; yields {"checkpoint": files} after each
-    checkpoint written before the run's last iteration, then {"result": record, "files": files} (or a failed
-    result, with its traceback). The run trains in a thread, which hands its checkpoints to this generator."""
+def train_remote(run_dict: dict, files: dict[str, bytes], device: str = "cpu") -> Iterator[dict]:
+    """The Ray task: train the run on torch `device` in a scratch folder holding `files`; yields {"checkpoint":
+    files} after each checkpoint written before the run's last iteration, then {"result": record, "files": files}
+    (or a failed result, with its traceback). The run trains in a thread, which hands its checkpoints to this
+    generator."""
     from sbdata.train.common import set_threads
 
     set_threads(1)
@@ -124,7 +144,7 @@ def train_remote(run_dict: dict, files: dict[str, bytes]) -> Iterator[dict]:
         run_dir = scratch / run_dict["run_id"]
         unpack(files, run_dir)
         events: queue.Queue = queue.Queue()
-        trainer = threading.Thread(target=_train, args=(run_dict, run_dir, events), daemon=True)
+        trainer = threading.Thread(target=_train, args=(run_dict, run_dir, events, device), daemon=True)
         trainer.start()
         while "checkpoint" in (item := events.get()):
             yield item
@@ -134,7 +154,7 @@ def train_remote(run_dict: dict, files: dict[str, bytes]) -> Iterator[dict]:
         shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _train(run_dict: dict, run_dir: Path, events: queue.Queue) -> None:
+def _train(run_dict: dict, run_dir: Path, events: queue.Queue, device: str = "cpu") -> None:
     last = run_dict["budget"].get("iterations")
 
     def checkpointed(iteration: int) -> None:
@@ -144,7 +164,7 @@ def _train(run_dict: dict, run_dir: Path, events: queue.Queue) -> None:
     result = {"result": {"run": run_dict, "status": "failed", "error": "the run's thread stopped without a result"}}
     try:
         ensure_node_datasets(RunSpec(**{k: v for k, v in run_dict.items() if k != "run_id"}))
-        record = train_run(run_dict, run_dir, on_checkpoint=checkpointed)
+        record = train_run(run_dict, run_dir, on_checkpoint=checkpointed, device=device)
         result = {"result": record, "files": pack(run_dir, checkpoints=False)}
     except Exception as exc:  # reported to the driver, which retries the run once
         result = {

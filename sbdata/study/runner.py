@@ -34,6 +34,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from sbdata.device import check_device, resolve_device
 from sbdata.jsonfiles import directory_problem, read_json, write_atomic, write_json
 from sbdata.study.ray_backend import execute_ray
 from sbdata.study.runs import claim, run_datasets, train_run
@@ -46,25 +47,25 @@ class StudyInterrupted(KeyboardInterrupt):
     """Ctrl-C during a study; the message says what finished and how to resume."""
 
 
-def execute_run(run_dict: dict, out_dir: str) -> dict:
-    """Train one run (in a worker process) in `<out_dir>/runs/<id>/` and write its record; returns the record, or a
-    result with status "busy" when another runner holds the run's claim (or finished it meanwhile)."""
+def execute_run(run_dict: dict, out_dir: str, device: str = "cpu") -> dict:
+    """Train one run (in a worker process, on torch `device`) in `<out_dir>/runs/<id>/` and write its record; returns
+    the record, or a result with status "busy" when another runner holds the run's claim (or finished it meanwhile)."""
     out = Path(out_dir)
     with claim(out / "runs" / f"{run_dict['run_id']}.claim") as mine:
         if not mine or (out / "records" / f"{run_dict['run_id']}.json").exists():
             return {"run": run_dict, "status": "busy"}
-        record = train_run(run_dict, out / "runs" / run_dict["run_id"])
+        record = train_run(run_dict, out / "runs" / run_dict["run_id"], device=device)
         write_json(out / "records" / f"{run_dict['run_id']}.json", record)
         return record
 
 
-def _guarded(run_dict: dict, out_dir: str) -> dict:
+def _guarded(run_dict: dict, out_dir: str, device: str = "cpu") -> dict:
     """`execute_run` with the trainer's one torch thread and failures returned, not raised."""
     from sbdata.train.common import set_threads
 
     set_threads(1)
     try:
-        return execute_run(run_dict, out_dir)
+        return execute_run(run_dict, out_dir, device)
     except Exception as exc:  # a worker reports every failure to the parent
         return {
             "run": run_dict,
@@ -74,7 +75,7 @@ def _guarded(run_dict: dict, out_dir: str) -> dict:
         }
 
 
-def _worker(run_dict: dict, out_dir: str, conn) -> None:
+def _worker(run_dict: dict, out_dir: str, conn, device: str = "cpu") -> None:
     """A worker process: one run, its result sent back on `conn`. It ignores SIGINT (blocked from its start on,
     `_start_worker`): a Ctrl-C is the parent's to act on, which stops its workers with SIGTERM.
 
@@ -85,7 +86,7 @@ def _worker(run_dict: dict, out_dir: str, conn) -> None:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     signal.signal(signal.SIGTERM, _exit_on_signal)
     try:
-        conn.send(_guarded(run_dict, out_dir))
+        conn.send(_guarded(run_dict, out_dir, device))
     finally:
         # The run is over: a stop from here on lets the process finish exiting. Raising SystemExit inside its
         # exit finalizers (torch's, at shutdown) printed "Exception ignored ... Traceback" on a Ctrl-C.
@@ -296,10 +297,11 @@ def run_study(
     methods: list[str] | None = None,
     amend: bool = False,
     scenarios: list[str] | None = None,
+    device: str | None = None,
 ) -> dict:
-    """Run every unfinished run of the spec (of `methods` and in `scenarios` only, when given); returns counts of done
-    and skipped runs, the runs another runner holds (`busy`) or has finished since (`finished_elsewhere`), and the
-    failed ones with their reasons. `amend`: see `prepare`."""
+    """Run every unfinished run of the spec (of `methods` and in `scenarios` only, when given) on torch `device` (else
+    the spec's); returns counts of done and skipped runs, the runs another runner holds (`busy`) or has finished since
+    (`finished_elsewhere`), and the failed ones with their reasons. `amend`: see `prepare`."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudySpecError(f"workers must be a whole number >= 1, got {workers!r}")
     if backend not in ("local", "ray"):
@@ -314,6 +316,9 @@ def run_study(
         raise StudySpecError(
             f"{spec_path}: no scenario {unknown or scenarios!r} in this spec; its scenarios are {spec.scenarios}"
         )
+    device = spec.device if device is None else check_device(device)
+    if backend == "local":  # the workers' machine is this one: a GPU it lacks is an error now, not in every run
+        resolve_device(device)
     spec, out = prepare(spec_path, out_dir, progress=progress, amend=amend)
     runs = [
         r for r in spec.runs()
@@ -332,7 +337,7 @@ def run_study(
         try:
             while todo:
                 retry = []
-                for run, result in _execute(todo, out, workers, backend, ray_address, bar):
+                for run, result in _execute(todo, out, workers, backend, ray_address, bar, device):
                     attempts[run.run_id] += 1
                     if result["status"] == "busy":  # another runner trains it (or just finished it)
                         busy.append(run.run_id)
@@ -369,15 +374,17 @@ def run_study(
 POLL_S = 2.0  # how often the parent looks at its workers (and their runs' progress)
 
 
-def _execute(runs: list[RunSpec], out: Path, workers: int, backend: str, ray_address: str | None, bar=None):
+def _execute(
+    runs: list[RunSpec], out: Path, workers: int, backend: str, ray_address: str | None, bar=None, device: str = "cpu"
+):
     """(run, result) pairs, yielded as each run finishes."""
     if backend == "ray":
-        yield from execute_ray(runs, out, workers, ray_address)
+        yield from execute_ray(runs, out, workers, ray_address, device)
         return
-    yield from _execute_local(runs, out, workers, bar)
+    yield from _execute_local(runs, out, workers, bar, device)
 
 
-def _execute_local(runs: list[RunSpec], out: Path, workers: int, bar=None):
+def _execute_local(runs: list[RunSpec], out: Path, workers: int, bar=None, device: str = "cpu"):
     """Each run in its own spawned process, `workers` at a time. A process that dies without a result (killed,
     out of memory) is a failed run; Ctrl-C (or any error here) terminates every running worker at once."""
     ctx = get_context("spawn")
@@ -387,7 +394,7 @@ def _execute_local(runs: list[RunSpec], out: Path, workers: int, bar=None):
             while queue and len(running) < workers:
                 run = queue.pop(0)
                 parent, child = ctx.Pipe(duplex=False)
-                process = ctx.Process(target=_worker, args=(run.to_dict(), str(out), child), daemon=True)
+                process = ctx.Process(target=_worker, args=(run.to_dict(), str(out), child, device), daemon=True)
                 with _STOPS[-1].held() if _STOPS else nullcontext():
                     _start_worker(process)
                     child.close()

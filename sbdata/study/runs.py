@@ -52,8 +52,11 @@ def run_datasets(run: RunSpec) -> set[str]:
     return {s.dataset_id for s in sources}
 
 
-def train_run(run_dict: dict, run_dir: Path, on_checkpoint: Callable[[int], None] | None = None) -> dict:
-    """Train (or resume) the run `run_dict` (`RunSpec.to_dict`) in `run_dir`; returns its record.
+def train_run(
+    run_dict: dict, run_dir: Path, on_checkpoint: Callable[[int], None] | None = None, device: str = "cpu"
+) -> dict:
+    """Train (or resume) the run `run_dict` (`RunSpec.to_dict`) in `run_dir` on torch `device` (`sbdata.device`;
+    not part of the run's id, its summary records it); returns its record.
 
     `on_checkpoint(iteration)`: see `train_sac` (offline runs keep no checkpoint)."""
     from sbdata.train.offline import train_offline
@@ -63,9 +66,9 @@ def train_run(run_dict: dict, run_dir: Path, on_checkpoint: Callable[[int], None
     cfg = run.train_config()
     clock = time.perf_counter()
     if run.algorithm == "sac":
-        summary = train_sac(cfg, run_dir, on_checkpoint=on_checkpoint)
+        summary = train_sac(cfg, run_dir, on_checkpoint=on_checkpoint, device=device)
     else:
-        summary = train_offline(cfg, run_dir)
+        summary = train_offline(cfg, run_dir, device=device)
     metrics = read_jsonl(run_dir / "metrics.jsonl", "training metrics")
     return {
         "run": run.to_dict(),

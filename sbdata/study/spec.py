@@ -3,6 +3,7 @@
     name = "smoke"
     scenarios = ["sb1-summer"]
     seeds = [0, 1, 2]
+    device = "cpu"           # cpu (the default), cuda, cuda:N or auto: where the runs train (not in their ids)
     [env]                    # env keywords for every run (e.g. plan_scale for a tiny building)
     [budget]
     iterations = 200         # online SAC iterations
@@ -44,10 +45,11 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sbdata.device import DeviceError, check_device
 from sbdata.methods import ALGORITHMS
 from sbdata.scenarios import SCENARIOS
 
-TOP_KEYS = {"name", "description", "scenarios", "seeds", "env", "budget", "methods"}
+TOP_KEYS = {"name", "description", "scenarios", "seeds", "device", "env", "budget", "methods"}
 BUDGET_KEYS = {
     "stop_when_converged",
     "iterations",
@@ -179,6 +181,7 @@ class StudySpec:
     budget: dict
     methods: list[dict]
     sha256: str
+    device: str = "cpu"  # where the runs train (`sbdata.device`, unless --device overrides it); not in run ids
 
     def runs(self) -> list[RunSpec]:
         """Every (method grid point, scenario, seed), in spec order."""
@@ -253,6 +256,10 @@ def read_spec(path: str | Path) -> StudySpec:
     if bad or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise StudySpecError(f"{where}: seeds must be a non-empty list of whole numbers >= 0, got {seeds!r}")
     budget = {**DEFAULT_BUDGET, **_check_budget(f"{where} [budget]", raw.get("budget", {}))}
+    try:
+        device = check_device(raw.get("device", "cpu"))
+    except DeviceError as exc:
+        raise StudySpecError(f"{where}: {exc}") from None
     names = set()
     for i, m in enumerate(raw["methods"]):
         mwhere = f"{where} [[methods]] #{i + 1}"
@@ -294,6 +301,7 @@ def read_spec(path: str | Path) -> StudySpec:
         budget=budget,
         methods=list(raw["methods"]),
         sha256=hashlib.sha256(raw_bytes).hexdigest(),
+        device=device,
     )
     seen: dict[str, RunSpec] = {}
     for run in spec.runs():
