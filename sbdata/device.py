@@ -94,3 +94,35 @@ def ray_gpus(device: str, cluster_gpus: float) -> tuple[int, str]:
     if wants_gpu(device) or (device == "auto" and cluster_gpus > 0):
         return 1, "cuda"
     return 0, "cpu"
+
+
+def bf16_units(device: str) -> bool:
+    """Whether `device` (a resolved one) multiplies in bfloat16 natively: a CPU with AVX-512 BF16 or AMX tiles, or
+    a GPU that torch says supports bfloat16."""
+    import torch
+
+    if device.startswith("cuda"):
+        return bool(torch.cuda.is_bf16_supported())
+    probes = ("_is_avx512_bf16_supported", "_is_amx_tile_supported")
+    return any(bool(getattr(torch.cpu, name, lambda: False)()) for name in probes)
+
+
+def check_bf16(device: str) -> None:
+    """Refuse bf16 autocast on a device without bfloat16 units, where it is an order of magnitude slower (4.1 SAC
+    updates/s against 51.2 in float32 on an AVX2 EPYC, issue 36)."""
+    if not bf16_units(device):
+        raise DeviceError(
+            f"bf16 autocast on {describe(device)}, which has no bfloat16 units (AVX-512 BF16, AMX, or a GPU with "
+            "bf16): it would run an order of magnitude slower than float32; train without bf16"
+        )
+
+
+def autocast(device: str, bf16: bool):
+    """The context the updates run in: bfloat16 autocast on `device` (a resolved one) when `bf16`, else nothing."""
+    import contextlib
+
+    if not bf16:
+        return contextlib.nullcontext()
+    import torch
+
+    return torch.autocast("cuda" if device.startswith("cuda") else "cpu", dtype=torch.bfloat16)

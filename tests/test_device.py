@@ -272,3 +272,77 @@ def test_a_ray_task_trains_its_run_on_the_device_it_was_sent(monkeypatch):
     monkeypatch.setattr(ray_backend, "train_run", train_run)
     items = list(ray_backend.train_remote(RunSpec("bc", "bc", "sb1-summer", 0).to_dict(), {}, "cuda"))
     assert seen == ["cuda"] and items[-1]["result"]["status"] == "failed" and "Reached" in items[-1]["result"]["error"]
+
+
+@pytest.fixture()
+def bf16_units(monkeypatch):
+    def set_units(present: bool) -> None:
+        for probe in ("_is_avx512_bf16_supported", "_is_amx_tile_supported"):
+            monkeypatch.setattr(torch.cpu, probe, lambda: present, raising=False)
+
+    return set_units
+
+
+def offline_cfg(**kw):
+    from sbdata.train.offline import OfflineTrainConfig
+
+    base = dict(algorithm="bc", env=TINY, dataset="schedule:100", updates=2, eval_every=2, batch_size=16,
+                hidden_units=(8,))  # fmt: skip
+    return OfflineTrainConfig(**{**base, **kw})
+
+
+def test_bf16_is_refused_on_a_cpu_without_bfloat16_units(tiny_datasets, bf16_units, tmp_path, capsys):
+    from sbdata.train.offline import train_offline
+
+    bf16_units(False)
+    with pytest.raises(DeviceError, match="bf16 autocast on cpu, which has no bfloat16 units"):
+        train_offline(offline_cfg(bf16=True), tmp_path / "bc")
+    argv = ["train", "sac", "--run-dir", str(tmp_path / "sac"), *TINY_FLAGS, "--bf16"]
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2 and "no bfloat16 units" in capsys.readouterr().err
+    assert not (tmp_path / "bc").exists() and not (tmp_path / "sac").exists()
+    from sbdata.study.runner import run_study
+
+    spec = write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\nbf16 = true"))
+    with pytest.raises(DeviceError, match="no bfloat16 units"):  # a local study: refused before anything is written
+        run_study(spec, tmp_path / "study", progress=False)
+    assert not (tmp_path / "study").exists()
+
+
+def test_bf16_runs_the_updates_under_autocast_and_is_part_of_the_run(tiny_datasets, bf16_units, monkeypatch, tmp_path):
+    import d3rlpy
+
+    from sbdata.train.offline import train_offline
+    from sbdata.train.online import SACTrainConfig, train_sac
+
+    bf16_units(True)
+    autocast_in_updates = []
+    update = d3rlpy.algos.QLearningAlgoBase.update
+
+    def spy(self, batch):
+        autocast_in_updates.append(torch.is_autocast_enabled("cpu"))
+        return update(self, batch)
+
+    monkeypatch.setattr(d3rlpy.algos.QLearningAlgoBase, "update", spy)
+    summary = train_offline(offline_cfg(bf16=True), tmp_path / "bf16")
+    assert autocast_in_updates == [True, True] and summary["bf16"] is True
+    assert json.loads((tmp_path / "bf16" / "config.json").read_text())["bf16"] is True
+    train_offline(offline_cfg(), tmp_path / "fp32")
+    assert autocast_in_updates[2:] == [False, False] and not torch.is_autocast_enabled("cpu")
+    assert "bf16" not in json.loads((tmp_path / "fp32" / "config.json").read_text()), "older run directories resume"
+    sac = SACTrainConfig(env=TINY, buffer="schedule:100", iterations=1, updates_per_iteration=2, batch_size=16,
+                         hidden_units=(8,), eval_every=1, checkpoint_every=1, bf16=True)  # fmt: skip
+    assert train_sac(sac, tmp_path / "sac")["bf16"] is True and autocast_in_updates[4:] == [True, True]
+
+
+def test_a_spec_budget_takes_bf16_and_leaves_the_run_ids_alone_without_it(tiny_datasets, tmp_path):
+    from sbdata.study.spec import StudySpecError, read_spec
+
+    plain = {r.run_id for r in read_spec(write(tmp_path, TINY_SPEC, "a.toml")).runs()}
+    off = {r.run_id for r in read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\nbf16 = false"))).runs()}
+    on = read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\nbf16 = true"), "b.toml")).runs()
+    assert off == plain and not ({r.run_id for r in on} & plain)
+    assert all(r.train_config().bf16 for r in on)
+    with pytest.raises(StudySpecError, match="bf16 must be true or false, got 1"):
+        read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\nbf16 = 1"), "c.toml"))

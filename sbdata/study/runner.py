@@ -34,7 +34,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from sbdata.device import check_device, resolve_device
+from sbdata.device import check_bf16, check_device, resolve_device
 from sbdata.jsonfiles import directory_problem, read_json, write_atomic, write_json
 from sbdata.study.ray_backend import execute_ray
 from sbdata.study.runs import claim, run_datasets, train_run
@@ -317,8 +317,10 @@ def run_study(
             f"{spec_path}: no scenario {unknown or scenarios!r} in this spec; its scenarios are {spec.scenarios}"
         )
     device = spec.device if device is None else check_device(device)
-    if backend == "local":  # the workers' machine is this one: a GPU it lacks is an error now, not in every run
-        resolve_device(device)
+    if backend == "local":  # the workers' machine is this one: a GPU (or bf16 units) it lacks is an error now
+        resolved = resolve_device(device)
+        if any(r.budget.get("bf16") for r in spec.runs()):
+            check_bf16(resolved)
     spec, out = prepare(spec_path, out_dir, progress=progress, amend=amend)
     runs = [
         r for r in spec.runs()

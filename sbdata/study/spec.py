@@ -32,8 +32,8 @@ Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, obs
 reward_weights, reward_weights_unoccupied, water_bounds_k, fixed_temperature, keep_demonstrations;
 offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied.
 Every method may also take scenarios and seeds (subsets of the study's) and budget (overrides, e.g.
-`stop_when_converged = true`). A key a method cannot take, or an unknown key anywhere, is an
-error that names it.
+`stop_when_converged = true`, or `bf16 = true`: the updates under bfloat16 autocast). A key a method
+cannot take, or an unknown key anywhere, is an error that names it.
 """
 
 from __future__ import annotations
@@ -52,6 +52,7 @@ from sbdata.scenarios import SCENARIOS
 TOP_KEYS = {"name", "description", "scenarios", "seeds", "device", "env", "budget", "methods"}
 BUDGET_KEYS = {
     "stop_when_converged",
+    "bf16",
     "iterations",
     "updates_per_iteration",
     "eval_every",
@@ -70,7 +71,7 @@ DEFAULT_BUDGET = {
     "offline_eval_every": 1_000,
     "batch_size": 256,
 }
-OPTIONAL_BUDGET = {"stop_when_converged": False}  # left out of a run's budget (and id) at its default
+OPTIONAL_BUDGET = {"stop_when_converged": False, "bf16": False}  # left out of a run's budget (and id) at its default
 
 
 class StudySpecError(ValueError):
@@ -123,6 +124,7 @@ class RunSpec:
                 batch_size=b["batch_size"],
                 checkpoint_every=max(1, min(10, b["iterations"])),
                 stop_when_converged=b.get("stop_when_converged", False),
+                bf16=b.get("bf16", False),
                 **params,
             )
         total = params.pop("total", 50_000)
@@ -136,6 +138,7 @@ class RunSpec:
             batch_size=b["batch_size"],
             total_transitions=total,
             stop_when_converged=b.get("stop_when_converged", False),
+            bf16=b.get("bf16", False),
             **params,
         )
 
@@ -222,9 +225,9 @@ def _check_budget(where: str, budget) -> dict:
         raise StudySpecError(f"{where}: must be a table of {sorted(BUDGET_KEYS)}, got {budget!r}")
     _check_keys(where, set(budget), BUDGET_KEYS)
     for k, v in budget.items():
-        if k == "stop_when_converged":
+        if k in OPTIONAL_BUDGET:
             if not isinstance(v, bool):
-                raise StudySpecError(f"{where}: stop_when_converged must be true or false, got {v!r}")
+                raise StudySpecError(f"{where}: {k} must be true or false, got {v!r}")
         elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise StudySpecError(f"{where}: {k} must be a whole number >= 1, got {v!r}")
     return budget

@@ -74,6 +74,12 @@ def add_parser(commands) -> None:
         p.add_argument("--seed", type=seed, default=0, help="seed of every random draw (0 to 2**32 - 1)")
         p.add_argument("--batch-size", type=positive_int, default=256)
         p.add_argument("--device", type=device_argument, default="cpu", help=DEVICE_HELP)
+        p.add_argument(
+            "--bf16",
+            action="store_true",
+            help="run the updates under bfloat16 autocast (refused where the device has no bfloat16 units; on the "
+            "CPU it moved SAC's converged cost far above float32's: eval/REPORT.md)",
+        )
         p.add_argument("--eval-every", type=positive_int, default=5 if name == "sac" else 1000)
         if name == "sac":
             p.add_argument(
@@ -105,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         batch_size=args.batch_size,
         eval_every=args.eval_every,
+        bf16=args.bf16,
     )
     if args.algorithm == "sac":
         cfg = SACTrainConfig(

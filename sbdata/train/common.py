@@ -38,6 +38,8 @@ def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
             raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
     if not is_whole(cfg.seed, 0, SEED_MAX):
         raise TrainingError(f"seed must be a whole number in [0, 2**32 - 1], got {cfg.seed!r}")
+    if not isinstance(cfg.bf16, bool):
+        raise TrainingError(f"bf16 must be true or false, got {cfg.bf16!r}")
 
 
 def effective_gamma(gamma: float, env_discount: str) -> float:
@@ -210,6 +212,15 @@ def converged(evals: list[dict], k: int) -> dict:
 
 def asdict_json(obj) -> dict:
     return json.loads(json.dumps(asdict(obj)))
+
+
+CONFIG_ADDED_LATER = {"bf16": False}  # trainer settings newer than run directories, at the value that trains as before
+
+
+def run_config(cfg) -> dict:
+    """A trainer config as its run directory records it (config.json): every field, but one added later
+    (`CONFIG_ADDED_LATER`) only where it differs from its old behaviour, so run directories made before it resume."""
+    return {k: v for k, v in asdict_json(cfg).items() if not (k in CONFIG_ADDED_LATER and v == CONFIG_ADDED_LATER[k])}
 
 
 def mean_losses(losses: list[dict]) -> dict:

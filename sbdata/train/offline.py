@@ -16,7 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
-from sbdata.device import describe, resolve_device
+from sbdata.device import autocast, check_bf16, describe, resolve_device
 from sbdata.machine import machine
 from sbdata.methods import ALGORITHMS
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -26,7 +26,6 @@ from sbdata.train.common import (
     RunDir,
     TrainingError,
     TrainingInterrupted,
-    asdict_json,
     check_config,
     converged,
     convergence,
@@ -34,6 +33,7 @@ from sbdata.train.common import (
     evaluate_actor,
     mean_losses,
     reference_days,
+    run_config,
     set_threads,
 )
 
@@ -57,6 +57,7 @@ class OfflineTrainConfig:
     stop_when_converged: bool = False  # stop before `updates` once `convergence` holds
     seed: int = 0
     torch_threads: int = 1
+    bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -115,6 +116,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     """
     d3rlpy = import_d3rlpy()
     device = resolve_device(device)
+    if cfg.bf16:
+        check_bf16(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     scenario = env_cfg.resolve()
@@ -125,7 +128,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
-    config = {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
+    config = {**run_config(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
@@ -141,7 +144,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     )
     try:
         for step in range(1, cfg.updates + 1):
-            losses.append(algo.update(batches.sample_transition_batch(cfg.batch_size)))
+            with autocast(device, cfg.bf16):
+                losses.append(algo.update(batches.sample_transition_batch(cfg.batch_size)))
             done = step
             bar.update(1)
             if step % cfg.eval_every == 0 or step == cfg.updates:
@@ -186,6 +190,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
         "device": describe(device),
+        "bf16": cfg.bf16,
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
         "machine": machine(),

@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy
-from sbdata.device import describe, resolve_device
+from sbdata.device import autocast, check_bf16, describe, resolve_device
 from sbdata.env import SB1Env
 from sbdata.machine import machine
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -34,7 +34,6 @@ from sbdata.train.common import (
     RunDir,
     TrainingError,
     TrainingInterrupted,
-    asdict_json,
     check_config,
     converged,
     convergence,
@@ -42,6 +41,7 @@ from sbdata.train.common import (
     evaluate_actor,
     mean_losses,
     reference_days,
+    run_config,
     set_threads,
 )
 
@@ -72,6 +72,7 @@ class SACTrainConfig:
     checkpoint_every: int = 10
     seed: int = 0
     torch_threads: int = 1
+    bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         check_config(
@@ -287,11 +288,13 @@ def train_sac(
     """
     d3rlpy = import_d3rlpy()
     device = resolve_device(device)
+    if cfg.bf16:
+        check_bf16(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     config = {
         "algorithm": "sac",
-        **asdict_json(cfg),
+        **run_config(cfg),
         "effective_gamma": cfg.effective_gamma,
         "environment": environment_digest(env_cfg),
     }
@@ -335,9 +338,10 @@ def train_sac(
             episode, ret = collect_episode(env, sac, int(rng.integers(2**31 - 1)), cfg.collect_steps)
             buffer.append_episode(episode)
             t1 = time.perf_counter()
-            losses = [
-                sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)
-            ]
+            with autocast(device, cfg.bf16):
+                losses = [
+                    sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)
+                ]
             t2 = time.perf_counter()
             record = {
                 "iteration": it,
@@ -391,6 +395,7 @@ def train_sac(
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
         "device": describe(device),
+        "bf16": cfg.bf16,
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
         "machine": machine(),
