@@ -126,3 +126,26 @@ def autocast(device: str, bf16: bool):
     import torch
 
     return torch.autocast("cuda" if device.startswith("cuda") else "cpu", dtype=torch.bfloat16)
+
+
+GRAD_FUNCTIONS = ("compute_critic_grad", "compute_actor_grad", "compute_imitator_grad")  # d3rlpy's compiled ones
+
+
+def compiled_graph(device: str, compile: bool) -> bool:
+    """d3rlpy's `compile_graph` for a run: torch.compile with CUDA graphs, which d3rlpy applies on a GPU only."""
+    return compile and device.startswith("cuda")
+
+
+def compile_updates(algo, device: str) -> list[str]:
+    """On the CPU, torch.compile a built d3rlpy algorithm's gradient functions, the ones its `compile_graph` compiles
+    (and captures in CUDA graphs) on a GPU, where `compiled_graph` asks d3rlpy instead; returns their names."""
+    if device.startswith("cuda"):
+        return []
+    import torch
+
+    impl, done = algo.impl, []
+    for name in GRAD_FUNCTIONS:
+        if hasattr(impl, f"_{name}") and hasattr(impl, name):
+            setattr(impl, f"_{name}", torch.compile(getattr(impl, name)))
+            done.append(name)
+    return done

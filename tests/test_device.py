@@ -346,3 +346,54 @@ def test_a_spec_budget_takes_bf16_and_leaves_the_run_ids_alone_without_it(tiny_d
     assert all(r.train_config().bf16 for r in on)
     with pytest.raises(StudySpecError, match="bf16 must be true or false, got 1"):
         read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\nbf16 = 1"), "c.toml"))
+
+
+def test_compile_wraps_the_gradient_functions_on_the_cpu_and_asks_d3rlpy_on_a_gpu(
+    tiny_datasets, monkeypatch, tmp_path, two_gpus
+):
+    """--compile: on the CPU, torch.compile of the functions d3rlpy compiles on a GPU (stubbed here: compiling
+    takes seconds); on a GPU, d3rlpy's own compile_graph at create(). Part of the run only when on."""
+    import d3rlpy
+
+    from sbdata.device import compile_updates
+    from sbdata.study.spec import read_spec
+    from sbdata.train.offline import train_offline
+    from sbdata.train.online import SACTrainConfig, train_sac
+
+    compiled = []
+
+    def fake_compile(fn, **kw):
+        compiled.append(fn.__name__)
+        return fn
+
+    monkeypatch.setattr(torch, "compile", fake_compile)
+    summary = train_offline(offline_cfg(compile=True), tmp_path / "bc", device="cpu")
+    assert compiled == ["compute_imitator_grad"] and summary["compile"] is True
+    assert json.loads((tmp_path / "bc" / "config.json").read_text())["compile"] is True
+    sac = SACTrainConfig(env=TINY, buffer="schedule:100", iterations=1, updates_per_iteration=2, batch_size=16,
+                         hidden_units=(8,), eval_every=1, checkpoint_every=1, compile=True)  # fmt: skip
+    train_sac(sac, tmp_path / "sac", device="cpu")
+    assert compiled[1:] == ["compute_critic_grad", "compute_actor_grad"]
+    train_offline(offline_cfg(), tmp_path / "plain", device="cpu")
+    assert len(compiled) == 3 and "compile" not in json.loads((tmp_path / "plain" / "config.json").read_text())
+
+    graphs = []
+    create = d3rlpy.algos.SACConfig.create
+
+    def spy(self, device=False, enable_ddp=False):
+        graphs.append((device, self.compile_graph))
+        raise Reached(device)
+
+    monkeypatch.setattr(d3rlpy.algos.SACConfig, "create", spy)
+    for flags, expected in ((["--device", "cuda:1", "--compile"], ("cuda:1", True)),
+                            (["--device", "cuda:1"], ("cuda:1", False))):  # fmt: skip
+        with pytest.raises(Reached):
+            main(["train", "sac", "--run-dir", str(tmp_path / "gpu"), *TINY_FLAGS, *flags])
+        assert graphs[-1] == expected
+    monkeypatch.setattr(d3rlpy.algos.SACConfig, "create", create)
+    assert compile_updates(object(), "cuda:0") == [] and len(compiled) == 3, "on a GPU, d3rlpy compiles"
+    plain = {r.run_id for r in read_spec(write(tmp_path, TINY_SPEC, "a.toml")).runs()}
+    on = read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\ncompile = true"), "b.toml")).runs()
+    off = read_spec(write(tmp_path, TINY_SPEC.replace("[budget]", "[budget]\ncompile = false"), "c.toml")).runs()
+    assert {r.run_id for r in off} == plain and not ({r.run_id for r in on} & plain)
+    assert all(r.train_config().compile for r in on)

@@ -32,8 +32,8 @@ Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, obs
 reward_weights, reward_weights_unoccupied, water_bounds_k, fixed_temperature, keep_demonstrations;
 offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied.
 Every method may also take scenarios and seeds (subsets of the study's) and budget (overrides, e.g.
-`stop_when_converged = true`, or `bf16 = true`: the updates under bfloat16 autocast). A key a method
-cannot take, or an unknown key anywhere, is an error that names it.
+`stop_when_converged = true`; `bf16 = true`: the updates under bfloat16 autocast; `compile = true`: the
+updates compiled). A key a method cannot take, or an unknown key anywhere, is an error that names it.
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ TOP_KEYS = {"name", "description", "scenarios", "seeds", "device", "env", "budge
 BUDGET_KEYS = {
     "stop_when_converged",
     "bf16",
+    "compile",
     "iterations",
     "updates_per_iteration",
     "eval_every",
@@ -71,7 +72,7 @@ DEFAULT_BUDGET = {
     "offline_eval_every": 1_000,
     "batch_size": 256,
 }
-OPTIONAL_BUDGET = {"stop_when_converged": False, "bf16": False}  # left out of a run's budget (and id) at its default
+OPTIONAL_BUDGET = {"stop_when_converged": False, "bf16": False, "compile": False}  # left out of a run's id at default
 
 
 class StudySpecError(ValueError):
@@ -125,6 +126,7 @@ class RunSpec:
                 checkpoint_every=max(1, min(10, b["iterations"])),
                 stop_when_converged=b.get("stop_when_converged", False),
                 bf16=b.get("bf16", False),
+                compile=b.get("compile", False),
                 **params,
             )
         total = params.pop("total", 50_000)
@@ -139,6 +141,7 @@ class RunSpec:
             total_transitions=total,
             stop_when_converged=b.get("stop_when_converged", False),
             bf16=b.get("bf16", False),
+            compile=b.get("compile", False),
             **params,
         )
 

@@ -80,6 +80,12 @@ def add_parser(commands) -> None:
             help="run the updates under bfloat16 autocast (refused where the device has no bfloat16 units; on the "
             "CPU it moved SAC's converged cost far above float32's: eval/REPORT.md)",
         )
+        p.add_argument(
+            "--compile",
+            action="store_true",
+            help="torch.compile the updates (d3rlpy's compile_graph on a GPU); its converged costs are unmeasured: "
+            "eval/REPORT.md",
+        )
         p.add_argument("--eval-every", type=positive_int, default=5 if name == "sac" else 1000)
         if name == "sac":
             p.add_argument(
@@ -112,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         eval_every=args.eval_every,
         bf16=args.bf16,
+        compile=args.compile,
     )
     if args.algorithm == "sac":
         cfg = SACTrainConfig(

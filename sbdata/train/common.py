@@ -38,8 +38,9 @@ def check_config(cfg, whole_numbers: tuple[str, ...]) -> None:
             raise TrainingError(f"{name} must be a whole number >= 1, got {v!r}")
     if not is_whole(cfg.seed, 0, SEED_MAX):
         raise TrainingError(f"seed must be a whole number in [0, 2**32 - 1], got {cfg.seed!r}")
-    if not isinstance(cfg.bf16, bool):
-        raise TrainingError(f"bf16 must be true or false, got {cfg.bf16!r}")
+    for name in CONFIG_ADDED_LATER:
+        if not isinstance(getattr(cfg, name), bool):
+            raise TrainingError(f"{name} must be true or false, got {getattr(cfg, name)!r}")
 
 
 def effective_gamma(gamma: float, env_discount: str) -> float:
@@ -214,7 +215,8 @@ def asdict_json(obj) -> dict:
     return json.loads(json.dumps(asdict(obj)))
 
 
-CONFIG_ADDED_LATER = {"bf16": False}  # trainer settings newer than run directories, at the value that trains as before
+# trainer settings newer than run directories, at the value that trains as before (all of them flags)
+CONFIG_ADDED_LATER = {"bf16": False, "compile": False}
 
 
 def run_config(cfg) -> dict:

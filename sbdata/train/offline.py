@@ -16,7 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
-from sbdata.device import autocast, check_bf16, describe, resolve_device
+from sbdata.device import autocast, check_bf16, compile_updates, compiled_graph, describe, resolve_device
 from sbdata.machine import machine
 from sbdata.methods import ALGORITHMS
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -58,6 +58,7 @@ class OfflineTrainConfig:
     seed: int = 0
     torch_threads: int = 1
     bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
+    compile: bool = False  # torch.compile the updates (`sbdata.device.compile_updates`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -82,6 +83,7 @@ def build_algo(cfg: OfflineTrainConfig, device: str = "cpu"):
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
         observation_scaler=StandardObservationScaler(),
+        compile_graph=compiled_graph(device, cfg.compile),
     )
     if cfg.algorithm == "cql":
         return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device=device)
@@ -90,7 +92,10 @@ def build_algo(cfg: OfflineTrainConfig, device: str = "cpu"):
     if cfg.algorithm == "td3bc":
         return d3rlpy.algos.TD3PlusBCConfig(**common).create(device=device)
     return d3rlpy.algos.BCConfig(
-        batch_size=cfg.batch_size, encoder_factory=enc, observation_scaler=StandardObservationScaler()
+        batch_size=cfg.batch_size,
+        encoder_factory=enc,
+        observation_scaler=StandardObservationScaler(),
+        compile_graph=compiled_graph(device, cfg.compile),
     ).create(device=device)
 
 
@@ -128,6 +133,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
+    if cfg.compile:
+        compile_updates(algo, device)
     config = {**run_config(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
@@ -191,6 +198,7 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "convergence": convergence(evals),
         "device": describe(device),
         "bf16": cfg.bf16,
+        "compile": cfg.compile,
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
         "machine": machine(),

@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy
-from sbdata.device import autocast, check_bf16, describe, resolve_device
+from sbdata.device import autocast, check_bf16, compile_updates, compiled_graph, describe, resolve_device
 from sbdata.env import SB1Env
 from sbdata.machine import machine
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -73,6 +73,7 @@ class SACTrainConfig:
     seed: int = 0
     torch_threads: int = 1
     bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
+    compile: bool = False  # torch.compile the updates (`sbdata.device.compile_updates`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         check_config(
@@ -101,8 +102,9 @@ class SACTrainConfig:
         return effective_gamma(self.gamma, self.env_discount)
 
 
-def _build_sac(cfg: SACTrainConfig, env, device: str = "cpu"):
-    """d3rlpy's SAC for `cfg`, built for `env`'s spaces on `device` (a resolved one: `sbdata.device.resolve_device`)."""
+def _build_sac(cfg: SACTrainConfig, env, device: str = "cpu", compile_graph: bool = False):
+    """d3rlpy's SAC for `cfg`, built for `env`'s spaces on `device` (a resolved one: `sbdata.device.resolve_device`);
+    `compile_graph`: d3rlpy's torch.compile + CUDA graphs, which it applies on a GPU only (bench/train_speed.py)."""
     d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
 
@@ -118,6 +120,7 @@ def _build_sac(cfg: SACTrainConfig, env, device: str = "cpu"):
         n_critics=2,
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
+        compile_graph=compile_graph,
     ).create(device=device)
     sac.build_with_env(env)
     return sac
@@ -301,7 +304,9 @@ def train_sac(
     scenario = env_cfg.resolve()
     env = SB1Env(scenario=cfg.scenario, **cfg.env)
     d3rlpy.seed(cfg.seed)
-    sac = _build_sac(cfg, env, device)
+    sac = _build_sac(cfg, env, device, compile_graph=compiled_graph(device, cfg.compile))
+    if cfg.compile:
+        compile_updates(sac, device)
     buffer, counts = initial_buffer(cfg, env, progress=progress)
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
@@ -396,6 +401,7 @@ def train_sac(
         "convergence": convergence(evals),
         "device": describe(device),
         "bf16": cfg.bf16,
+        "compile": cfg.compile,
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
         "machine": machine(),
