@@ -141,7 +141,9 @@ def test_short_names_resolve_to_the_newest_version_of_the_runs_env(real_catalogu
         check_sources([Source("sbdata/sb1-winter-days/schedule-v2", 288)], make_config(scenario="sb1-winter-days"))
 
 
-@pytest.mark.parametrize("name", ["smoke", "paper", "buffer-mix", "default", "summer-short", "converged"])
+@pytest.mark.parametrize(
+    "name", ["smoke", "paper", "buffer-mix", "default", "summer-short", "converged", "bf16-winter"]
+)
 def test_shipped_specs_parse_and_every_run_passes_its_checks(name, real_catalogue):
     """Each shipped spec's runs pass what a worker would check (their datasets were recorded in the
     run's env: sbdata 0.1's studies pin its conditioned field and 160 kW cap, and find its v2 data)."""
@@ -175,7 +177,7 @@ def test_a_shipped_spec_reruns_in_the_env_of_its_committed_results(name, real_ca
     assert checked >= 9
 
 
-@pytest.mark.parametrize("name", ["paper", "buffer-mix", "default", "summer-short", "converged"])
+@pytest.mark.parametrize("name", ["paper", "buffer-mix", "default", "summer-short", "converged", "bf16-winter"])
 def test_a_committed_study_directory_accepts_todays_environments(name, real_catalogue):
     """The environment digests a published study recorded are what this sbdata computes for its spec: a
     setting added since, at the value that runs what ran before it (`SETTINGS_ADDED_LATER`), does not make
