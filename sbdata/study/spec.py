@@ -3,6 +3,7 @@
     name = "smoke"
     scenarios = ["sb1-summer"]
     seeds = [0, 1, 2]
+    device = "cpu"           # cpu (the default), cuda, cuda:N or auto: where the runs train (not in their ids)
     [env]                    # env keywords for every run (e.g. plan_scale for a tiny building)
     [budget]
     iterations = 200         # online SAC iterations
@@ -31,8 +32,8 @@ Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, obs
 reward_weights, reward_weights_unoccupied, water_bounds_k, fixed_temperature, keep_demonstrations;
 offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied.
 Every method may also take scenarios and seeds (subsets of the study's) and budget (overrides, e.g.
-`stop_when_converged = true`). A key a method cannot take, or an unknown key anywhere, is an
-error that names it.
+`stop_when_converged = true`; `bf16 = true`: the updates under bfloat16 autocast; `compile = true`: the
+updates compiled). A key a method cannot take, or an unknown key anywhere, is an error that names it.
 """
 
 from __future__ import annotations
@@ -44,12 +45,15 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sbdata.device import DeviceError, check_device
 from sbdata.methods import ALGORITHMS
 from sbdata.scenarios import SCENARIOS
 
-TOP_KEYS = {"name", "description", "scenarios", "seeds", "env", "budget", "methods"}
+TOP_KEYS = {"name", "description", "scenarios", "seeds", "device", "env", "budget", "methods"}
 BUDGET_KEYS = {
     "stop_when_converged",
+    "bf16",
+    "compile",
     "iterations",
     "updates_per_iteration",
     "eval_every",
@@ -68,7 +72,7 @@ DEFAULT_BUDGET = {
     "offline_eval_every": 1_000,
     "batch_size": 256,
 }
-OPTIONAL_BUDGET = {"stop_when_converged": False}  # left out of a run's budget (and id) at its default
+OPTIONAL_BUDGET = {"stop_when_converged": False, "bf16": False, "compile": False}  # left out of a run's id at default
 
 
 class StudySpecError(ValueError):
@@ -121,6 +125,8 @@ class RunSpec:
                 batch_size=b["batch_size"],
                 checkpoint_every=max(1, min(10, b["iterations"])),
                 stop_when_converged=b.get("stop_when_converged", False),
+                bf16=b.get("bf16", False),
+                compile=b.get("compile", False),
                 **params,
             )
         total = params.pop("total", 50_000)
@@ -134,6 +140,8 @@ class RunSpec:
             batch_size=b["batch_size"],
             total_transitions=total,
             stop_when_converged=b.get("stop_when_converged", False),
+            bf16=b.get("bf16", False),
+            compile=b.get("compile", False),
             **params,
         )
 
@@ -179,6 +187,7 @@ class StudySpec:
     budget: dict
     methods: list[dict]
     sha256: str
+    device: str = "cpu"  # where the runs train (`sbdata.device`, unless --device overrides it); not in run ids
 
     def runs(self) -> list[RunSpec]:
         """Every (method grid point, scenario, seed), in spec order."""
@@ -219,9 +228,9 @@ def _check_budget(where: str, budget) -> dict:
         raise StudySpecError(f"{where}: must be a table of {sorted(BUDGET_KEYS)}, got {budget!r}")
     _check_keys(where, set(budget), BUDGET_KEYS)
     for k, v in budget.items():
-        if k == "stop_when_converged":
+        if k in OPTIONAL_BUDGET:
             if not isinstance(v, bool):
-                raise StudySpecError(f"{where}: stop_when_converged must be true or false, got {v!r}")
+                raise StudySpecError(f"{where}: {k} must be true or false, got {v!r}")
         elif isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise StudySpecError(f"{where}: {k} must be a whole number >= 1, got {v!r}")
     return budget
@@ -253,6 +262,10 @@ def read_spec(path: str | Path) -> StudySpec:
     if bad or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in seeds):
         raise StudySpecError(f"{where}: seeds must be a non-empty list of whole numbers >= 0, got {seeds!r}")
     budget = {**DEFAULT_BUDGET, **_check_budget(f"{where} [budget]", raw.get("budget", {}))}
+    try:
+        device = check_device(raw.get("device", "cpu"))
+    except DeviceError as exc:
+        raise StudySpecError(f"{where}: {exc}") from None
     names = set()
     for i, m in enumerate(raw["methods"]):
         mwhere = f"{where} [[methods]] #{i + 1}"
@@ -294,6 +307,7 @@ def read_spec(path: str | Path) -> StudySpec:
         budget=budget,
         methods=list(raw["methods"]),
         sha256=hashlib.sha256(raw_bytes).hexdigest(),
+        device=device,
     )
     seen: dict[str, RunSpec] = {}
     for run in spec.runs():

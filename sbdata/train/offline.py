@@ -16,6 +16,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy, replay_buffer
+from sbdata.device import autocast, check_bf16, compile_updates, compiled_graph, describe, resolve_device
 from sbdata.machine import machine
 from sbdata.methods import ALGORITHMS
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -25,7 +26,6 @@ from sbdata.train.common import (
     RunDir,
     TrainingError,
     TrainingInterrupted,
-    asdict_json,
     check_config,
     converged,
     convergence,
@@ -33,6 +33,7 @@ from sbdata.train.common import (
     evaluate_actor,
     mean_losses,
     reference_days,
+    run_config,
     set_threads,
 )
 
@@ -56,6 +57,8 @@ class OfflineTrainConfig:
     stop_when_converged: bool = False  # stop before `updates` once `convergence` holds
     seed: int = 0
     torch_threads: int = 1
+    bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
+    compile: bool = False  # torch.compile the updates (`sbdata.device.compile_updates`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -67,7 +70,8 @@ class OfflineTrainConfig:
         return effective_gamma(self.gamma, self.env_discount)
 
 
-def build_algo(cfg: OfflineTrainConfig):
+def build_algo(cfg: OfflineTrainConfig, device: str = "cpu"):
+    """d3rlpy's algorithm for `cfg` on `device` (a resolved one: `sbdata.device.resolve_device`), not built yet."""
     d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
     from d3rlpy.preprocessing import StandardObservationScaler
@@ -79,16 +83,20 @@ def build_algo(cfg: OfflineTrainConfig):
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
         observation_scaler=StandardObservationScaler(),
+        compile_graph=compiled_graph(device, cfg.compile),
     )
     if cfg.algorithm == "cql":
-        return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device="cpu")
+        return d3rlpy.algos.CQLConfig(**common, tau=0.005).create(device=device)
     if cfg.algorithm == "iql":
-        return d3rlpy.algos.IQLConfig(**common, value_encoder_factory=enc).create(device="cpu")
+        return d3rlpy.algos.IQLConfig(**common, value_encoder_factory=enc).create(device=device)
     if cfg.algorithm == "td3bc":
-        return d3rlpy.algos.TD3PlusBCConfig(**common).create(device="cpu")
+        return d3rlpy.algos.TD3PlusBCConfig(**common).create(device=device)
     return d3rlpy.algos.BCConfig(
-        batch_size=cfg.batch_size, encoder_factory=enc, observation_scaler=StandardObservationScaler()
-    ).create(device="cpu")
+        batch_size=cfg.batch_size,
+        encoder_factory=enc,
+        observation_scaler=StandardObservationScaler(),
+        compile_graph=compiled_graph(device, cfg.compile),
+    ).create(device=device)
 
 
 def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
@@ -104,25 +112,30 @@ def dataset_buffer(cfg: OfflineTrainConfig, progress: bool = False):
     return buffer, {s.dataset_id: s.transitions for s in sources}
 
 
-def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False) -> dict:
-    """Train in `run_dir`; returns the summary (also written to summary.json).
+def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool = False, device: str = "cpu") -> dict:
+    """Train in `run_dir` on torch `device` (`sbdata.device`); returns the summary (also written to summary.json).
 
-    Everything (env keywords, dataset mix, datasets) is checked before the run directory is written;
+    Everything (env keywords, dataset mix, datasets, the device) is checked before the run directory is written;
     missing datasets are generated from their recipes. Offline runs keep no checkpoint: a rerun
     starts again from update 0.
     """
     d3rlpy = import_d3rlpy()
+    device = resolve_device(device)
+    if cfg.bf16:
+        check_bf16(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     scenario = env_cfg.resolve()
     buffer, counts = dataset_buffer(cfg, progress=progress)
     d3rlpy.seed(cfg.seed)
-    algo = build_algo(cfg)
+    algo = build_algo(cfg, device)
     from d3rlpy.algos.utility import build_scalers_with_transition_picker
 
     build_scalers_with_transition_picker(algo, buffer)  # what d3rlpy's own fit() does first
     algo.build_with_dataset(buffer)
-    config = {**asdict_json(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
+    if cfg.compile:
+        compile_updates(algo, device)
+    config = {**run_config(cfg), "effective_gamma": cfg.effective_gamma, "environment": environment_digest(env_cfg)}
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
     run.keep_metrics(-1)
@@ -138,7 +151,8 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
     )
     try:
         for step in range(1, cfg.updates + 1):
-            losses.append(algo.update(batches.sample_transition_batch(cfg.batch_size)))
+            with autocast(device, cfg.bf16):
+                losses.append(algo.update(batches.sample_transition_batch(cfg.batch_size)))
             done = step
             bar.update(1)
             if step % cfg.eval_every == 0 or step == cfg.updates:
@@ -182,6 +196,9 @@ def train_offline(cfg: OfflineTrainConfig, run_dir: str | Path, progress: bool =
         "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
+        "device": describe(device),
+        "bf16": cfg.bf16,
+        "compile": cfg.compile,
         "best": min(evals, key=lambda e: e["total_cost_usd"]),
         "last": evals[-1],
         "machine": machine(),

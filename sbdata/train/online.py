@@ -24,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from sbdata.d3rlpy_support import import_d3rlpy
+from sbdata.device import autocast, check_bf16, compile_updates, compiled_graph, describe, resolve_device
 from sbdata.env import SB1Env
 from sbdata.machine import machine
 from sbdata.provenance import environment_digest, eval_config, eval_record
@@ -33,7 +34,6 @@ from sbdata.train.common import (
     RunDir,
     TrainingError,
     TrainingInterrupted,
-    asdict_json,
     check_config,
     converged,
     convergence,
@@ -41,6 +41,7 @@ from sbdata.train.common import (
     evaluate_actor,
     mean_losses,
     reference_days,
+    run_config,
     set_threads,
 )
 
@@ -71,6 +72,8 @@ class SACTrainConfig:
     checkpoint_every: int = 10
     seed: int = 0
     torch_threads: int = 1
+    bf16: bool = False  # the updates under bfloat16 autocast (`sbdata.device.autocast`): opt-in, eval/REPORT.md
+    compile: bool = False  # torch.compile the updates (`sbdata.device.compile_updates`): opt-in, eval/REPORT.md
 
     def __post_init__(self) -> None:
         check_config(
@@ -99,7 +102,9 @@ class SACTrainConfig:
         return effective_gamma(self.gamma, self.env_discount)
 
 
-def _build_sac(cfg: SACTrainConfig, env):
+def _build_sac(cfg: SACTrainConfig, env, device: str = "cpu", compile_graph: bool = False):
+    """d3rlpy's SAC for `cfg`, built for `env`'s spaces on `device` (a resolved one: `sbdata.device.resolve_device`);
+    `compile_graph`: d3rlpy's torch.compile + CUDA graphs, which it applies on a GPU only (bench/train_speed.py)."""
     d3rlpy = import_d3rlpy()
     from d3rlpy.models.encoders import VectorEncoderFactory
 
@@ -115,7 +120,8 @@ def _build_sac(cfg: SACTrainConfig, env):
         n_critics=2,
         actor_encoder_factory=enc,
         critic_encoder_factory=enc,
-    ).create(device="cpu")
+        compile_graph=compile_graph,
+    ).create(device=device)
     sac.build_with_env(env)
     return sac
 
@@ -269,28 +275,38 @@ def _load_checkpoint(path: Path, sac, env, cfg: SACTrainConfig):
 
 
 def train_sac(
-    cfg: SACTrainConfig, run_dir: str | Path, progress: bool = False, on_checkpoint: Callable[[int], None] | None = None
+    cfg: SACTrainConfig,
+    run_dir: str | Path,
+    progress: bool = False,
+    on_checkpoint: Callable[[int], None] | None = None,
+    device: str = "cpu",
 ) -> dict:
-    """Train (or resume) SAC in `run_dir`; returns the summary (also written to summary.json).
+    """Train (or resume) SAC in `run_dir` on torch `device` (`sbdata.device`); returns the summary (also written
+    to summary.json).
 
-    Everything (env keywords, buffer mix, datasets) is checked before the run directory is written.
+    Everything (env keywords, buffer mix, datasets, the device) is checked before the run directory is written.
     Ctrl-C stops at once; the run resumes from its last checkpoint when the command is rerun.
     `on_checkpoint(iteration)` is called after each checkpoint written during the iterations, with the
     run directory whole (a study's Ray task copies it to the driver from there).
     """
     d3rlpy = import_d3rlpy()
+    device = resolve_device(device)
+    if cfg.bf16:
+        check_bf16(device)
     set_threads(cfg.torch_threads)
     env_cfg = eval_config(cfg.scenario, cfg.env)
     config = {
         "algorithm": "sac",
-        **asdict_json(cfg),
+        **run_config(cfg),
         "effective_gamma": cfg.effective_gamma,
         "environment": environment_digest(env_cfg),
     }
     scenario = env_cfg.resolve()
     env = SB1Env(scenario=cfg.scenario, **cfg.env)
     d3rlpy.seed(cfg.seed)
-    sac = _build_sac(cfg, env)
+    sac = _build_sac(cfg, env, device, compile_graph=compiled_graph(device, cfg.compile))
+    if cfg.compile:
+        compile_updates(sac, device)
     buffer, counts = initial_buffer(cfg, env, progress=progress)
     run = RunDir(run_dir, config)
     reference = reference_days(run, env_cfg, scenario.evaluation_seed)
@@ -327,9 +343,10 @@ def train_sac(
             episode, ret = collect_episode(env, sac, int(rng.integers(2**31 - 1)), cfg.collect_steps)
             buffer.append_episode(episode)
             t1 = time.perf_counter()
-            losses = [
-                sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)
-            ]
+            with autocast(device, cfg.bf16):
+                losses = [
+                    sac.update(buffer.sample_transition_batch(cfg.batch_size)) for _ in range(cfg.updates_per_iteration)
+                ]
             t2 = time.perf_counter()
             record = {
                 "iteration": it,
@@ -382,6 +399,9 @@ def train_sac(
         "floor_policy": reference.get("floor_policy", "min-action"),
         "converged": converged(evals, cfg.converged_last_k),
         "convergence": convergence(evals),
+        "device": describe(device),
+        "bf16": cfg.bf16,
+        "compile": cfg.compile,
         "best": min(evals, key=lambda e: e["total_cost_usd"]) if evals else None,
         "last": evals[-1] if evals else None,
         "machine": machine(),
