@@ -163,3 +163,63 @@ def test_every_part_of_the_realistic_profile_changes_numbers(part):
         oa, ob = step(full, a, 340.0, 290.0), step(less, b, 340.0, 290.0)
     keys = ("zone_temp_post", "electricity_cost_usd", "gas_cost_usd")
     assert any(not np.allclose(oa[k], ob[k], rtol=1e-9, atol=0) for k in keys), part
+
+
+# Upstream sbsim's air_source_heat_pump_test.py: nominal COP 3.2 at 7 C, clamped to [1, 5].
+@pytest.mark.parametrize(("outside_k", "cop"), [(280.15, 3.2), (273.15, 2.85), (253.15, 1.85), (200.0, 1.0),
+                                                (330.0, 5.0)])  # fmt: skip
+def test_the_heat_pumps_cop_is_upstreams(outside_k, cop):
+    from sbdata.sim.hvac.sized import heat_pump_cop
+
+    assert heat_pump_cop(outside_k, 3.2) == pytest.approx(cop, abs=1e-12)
+
+
+def test_the_heat_pumps_power_is_upstreams_up_to_its_capacity_and_a_backup_heater_beyond():
+    from sbdata.sim.hvac.sized import heat_pump_power
+
+    # upstream's normal case: 0.002 m3/s of water from 308.15 K to its 313.15 K setpoint at 7 C outdoors
+    heat = 0.002 * 1000.0 * WATER_HEAT_CAPACITY * 5.0
+    assert heat_pump_power(heat, 280.15, 3.2, 180_000.0) == pytest.approx(13_062.5, abs=1e-9)
+    # upstream's capped case (0.05 m3/s from 280.15 K): the heat pump gives its 180 kW for 56,250 W; the rest,
+    # which upstream delivers for nothing, comes from the backup heater at COP 1
+    heat = 0.05 * 1000.0 * WATER_HEAT_CAPACITY * 33.0
+    assert heat_pump_power(heat, 280.15, 3.2, 180_000.0) == pytest.approx(56_250.0 + heat - 180_000.0, rel=1e-12)
+    assert heat_pump_power(0.0, 280.15, 3.2, 180_000.0) == 0.0
+
+
+def test_the_heat_pump_bills_electricity_for_the_boilers_heat(building):
+    """The same step on a heat pump: the same zones and coils, no gas, and the heat the boiler would have given the
+    water (less its tank's loss and warming, plus the heat pump's casing loss) billed as electricity over the COP."""
+    import dataclasses
+
+    hp = dataclasses.replace(building, plant=dataclasses.replace(building.plant, heat_source="heat_pump"))
+    outs = []
+    for b in (building, hp):
+        state = reset(b, WINTER + 6 * 3600, batch=2, initial_temp=292.0, seeds=[0, 1])
+        outs.append(step(b, state, water_k=[350.0, 330.0], air_k=[291.0, 287.0]))
+    boiler, pump = outs
+    assert np.array_equal(boiler["zone_temp_post"], pump["zone_temp_post"])
+    assert np.all(pump["boiler_gas_w"] == 0.0) and np.all(boiler["boiler_gas_w"] > 0.0)
+    assert np.array_equal(pump["boiler_supply_water_sensor"], [350.0, 330.0])  # no tank to warm up
+    t_out = pump["outside_temp_reward"]
+    supply = np.maximum(pump["water_setpoint_k"], pump["boiler_return_water_temp"])
+    to_water = WATER_HEAT_CAPACITY * pump["boiler_total_water_flow"] * (supply - pump["boiler_return_water_temp"])
+    heat = to_water + 22.4 * (supply - t_out) + np.maximum(pump["q_ahu_w"], 0.0)
+    cop = np.clip(3.2 + 0.05 * (t_out - 280.15), 1.0, 5.0)
+    heating = pump["electricity_rate_w"] - boiler["electricity_rate_w"]
+    assert heat.max() < 180_000.0 and np.allclose(heating, heat / cop, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("heat_pump_cop", 0.0, "heat_pump_cop must be a positive number, got 0.0"),
+        ("heat_pump_cop", -2.0, "heat_pump_cop must be a positive number, got -2.0"),
+        ("heat_pump_capacity_w", float("inf"), "heat_pump_capacity_w must be a positive number, got inf"),
+        ("heat_pump_capacity_w", -1.0, "heat_pump_capacity_w must be a positive number, got -1.0"),
+        ("heat_source", "gas", "unknown heat_source 'gas': allowed are boiler, heat_pump"),
+    ],
+)
+def test_bad_heat_pump_settings_are_one_line_errors(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        PlantConfig(**{field: value})

@@ -10,6 +10,7 @@ AIR_HEAT_CAPACITY = 1006.0  # J/kg/K
 WATER_HEAT_CAPACITY = 4180.0  # J/kg/K
 WATER_DENSITY = 1000.0  # kg/m3
 GRAVITY = 9.8  # m/s2
+HEAT_SOURCES = ("boiler", "heat_pump")  # PlantConfig.heat_source
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,9 @@ class PlantConfig:
     fan_curve: tuple[float, float, float, float] = (0.0013, 0.1470, 0.9506, -0.0998)  # part-load power (flow share)
     pump_head_m: float = 18.0
     pump_efficiency: float = 0.7
+    heat_source: str = "boiler"  # "heat_pump": an air-source heat pump heats the water (electricity, not gas)
+    heat_pump_cop: float = 3.2  # the heat pump's COP at 7 C outdoors (upstream sbsim's Aermec 0700)
+    heat_pump_capacity_w: float = 180_000.0  # the most heat it gives the water; an electric backup heater gives more
     design_heating_outside_k: float = 273.15
     design_cooling_outside_k: float = 308.15
     design_supply_air_k: float = 285.95  # the cooling design's supply air (12.8 C)
@@ -117,10 +121,13 @@ class PlantConfig:
             if not (np.isfinite(value) and 0 < value <= 1) and not (name == "recirculation" and value == 0):
                 raise ValueError(f"{name} must be in (0, 1], got {value!r}")
         for name in ("cooling_cop", "fan_pressure_pa", "fan_efficiency", "pump_head_m", "pump_efficiency",
-                     "design_water_drop_k", "heating_sizing_factor", "cooling_sizing_factor"):  # fmt: skip
+                     "design_water_drop_k", "heating_sizing_factor", "cooling_sizing_factor", "heat_pump_cop",
+                     "heat_pump_capacity_w"):  # fmt: skip
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if self.heat_source not in HEAT_SOURCES:
+            raise ValueError(f"unknown heat_source {self.heat_source!r}: allowed are {', '.join(HEAT_SOURCES)}")
         if not self.design_supply_air_k < self.design_discharge_k < self.design_water_k:
             raise ValueError(
                 "the design temperatures need supply air < discharge air < water, got "

@@ -15,7 +15,10 @@ boiler's water for free (return water read from the discharge air). Here instead
   holds the supply air at the setpoint, heating from the boiler's loop or cooling with electricity at
   `cooling_cop`;
 - the boiler burns gas for the heat it gives the water, its tank's loss and warming, and the air handler's
-  heating, over `boiler_efficiency`; the pump draws V rho g H / eta for the water's volume flow; the supply fan
+  heating, over `boiler_efficiency`; or, with `heat_source="heat_pump"`, an air-source heat pump gives that heat
+  (its water at the setpoint at once: no tank; its casing's loss) for electricity at upstream sbsim's COP,
+  clamp(COP_7C + 0.05 (T_out - 7 C), 1, 5), up to `heat_pump_capacity_w`, and an electric backup heater (COP 1)
+  gives what exceeds it (upstream's heat pump delivers that part for nothing); the pump draws V rho g H / eta for the water's volume flow; the supply fan
   draws its design power times the part-load curve of the flow's share of the design flow.
 
 `sized_setup` and `sized_plant` take the place of `step_kernels.hvac_setup` and `step_kernels.plant` and return
@@ -66,7 +69,16 @@ AIR_DENSITY = 1.2  # kg/m3, the supply air whose volume the fan moves
     TANK_LOSS_W_PER_K,
     TANK_MASS_KG,
     ECONOMIZER,
-) = range(18)
+    HEAT_PUMP,
+    HEAT_PUMP_COP,
+    HEAT_PUMP_CAPACITY_W,
+) = range(21)
+
+# Upstream sbsim's air-source heat pump (google/sbsim smart_control/simulator/air_source_heat_pump.py).
+HEAT_PUMP_RATED_K = 280.15  # its nominal COP is rated at 7 C outdoors
+HEAT_PUMP_COP_PER_K = 0.05  # and moves by 0.05 per kelvin of outdoor air
+HEAT_PUMP_COP_LIMITS = (1.0, 5.0)
+HEAT_PUMP_LOSS_W_PER_K = 5.6 * 4.0  # its casing: 4 m2 at 5.6 W/m2/K above the outdoor air
 
 
 def plant_constants(plant: PlantConfig, hvac: HvacConfig, design_flow_kg_s: float, dt_s: float) -> np.ndarray:
@@ -89,6 +101,9 @@ def plant_constants(plant: PlantConfig, hvac: HvacConfig, design_flow_kg_s: floa
             devices.tank_loss_coefficient(hvac),
             hvac.tank_water_capacity_m3 * 1000.0,
             float(plant.economizer),
+            float(plant.heat_source == "heat_pump"),
+            plant.heat_pump_cop,
+            plant.heat_pump_capacity_w,
         ]
     )
 
@@ -115,6 +130,21 @@ def fan_power(flow: float, p: np.ndarray) -> float:
     """Supply-fan power (W): its design power times the part-load curve of the flow's share of the design flow."""
     f = min(max(flow / p[DESIGN_FLOW], 0.0), 1.0)
     return p[FAN_DESIGN_W] * max(p[FAN_C0] + f * (p[FAN_C1] + f * (p[FAN_C2] + f * p[FAN_C3])), 0.0)
+
+
+@inline_kernel
+def heat_pump_cop(outside_k: float, nominal_cop: float) -> float:
+    """The heat pump's COP at outdoor air `outside_k` (upstream sbsim's linear curve, clamped to [1, 5])."""
+    cop = nominal_cop + HEAT_PUMP_COP_PER_K * (outside_k - HEAT_PUMP_RATED_K)
+    return min(max(cop, HEAT_PUMP_COP_LIMITS[0]), HEAT_PUMP_COP_LIMITS[1])
+
+
+@inline_kernel
+def heat_pump_power(heat_w: float, outside_k: float, nominal_cop: float, capacity_w: float) -> float:
+    """Electricity (W) for `heat_w` of heat: up to `capacity_w` from the heat pump at its COP, the rest from the
+    electric backup heater at COP 1."""
+    delivered = min(max(heat_w, 0.0), capacity_w)
+    return delivered / heat_pump_cop(outside_k, nominal_cop) + max(heat_w - capacity_w, 0.0)
 
 
 @batch_kernel
@@ -171,20 +201,33 @@ def sized_plant(t_rec, t_inf, air_k, water_k, flow, water_flow, return_k, water_
     nb = t_rec.shape[0]
     out = np.empty((len(ACCOUNTING_ROWS), nb))
     dt = p[DT_S]
+    heat_pump = p[HEAT_PUMP] != 0.0
     for b in prange(nb):
-        sensor = devices.ramp_water_sensor(
-            water_sensor[b], water_k[b], dt, p[HEATING_RATE_K_PER_MIN], p[COOLING_RATE_K_PER_MIN]
-        )
+        if heat_pump:  # no tank: the water leaves at the setpoint
+            sensor = water_k[b]
+        else:
+            sensor = devices.ramp_water_sensor(
+                water_sensor[b], water_k[b], dt, p[HEATING_RATE_K_PER_MIN], p[COOLING_RATE_K_PER_MIN]
+            )
         tank_change = sensor - water_sensor[b]
         t_mix = mixed_air(t_rec[b], t_inf[b], air_k[b], p)
         q_ahu = flow[b] * AIR_HEAT_CAPACITY * (air_k[b] - t_mix)  # + heating coil, - cooling coil
         supply = devices.boiler_supply_water(water_k[b], return_k[b])
-        to_water = devices.boiler_gas(
-            supply, return_k[b], water_flow[b], t_inf[b], tank_change, p[TANK_LOSS_W_PER_K], p[TANK_MASS_KG], dt
-        )
         fan = fan_power(flow[b], p)
         pump = water_flow[b] * p[PUMP_W_PER_KG_S]
         cooling = max(-q_ahu, 0.0) / p[COOLING_COP]
+        if heat_pump:
+            to_water = devices.boiler_gas(
+                supply, return_k[b], water_flow[b], t_inf[b], 0.0, 0.0, 0.0, dt
+            ) + HEAT_PUMP_LOSS_W_PER_K * max(supply - t_inf[b], 0.0)
+            heating = heat_pump_power(to_water + max(q_ahu, 0.0), t_inf[b], p[HEAT_PUMP_COP], p[HEAT_PUMP_CAPACITY_W])
+            gas = 0.0
+        else:
+            to_water = devices.boiler_gas(
+                supply, return_k[b], water_flow[b], t_inf[b], tank_change, p[TANK_LOSS_W_PER_K], p[TANK_MASS_KG], dt
+            )
+            heating = 0.0
+            gas = (to_water + max(q_ahu, 0.0)) / p[BOILER_EFFICIENCY]
         out[WATER_SENSOR_K, b] = sensor
         out[TANK_CHANGE_K, b] = tank_change
         out[T_MIX_REWARD, b] = t_mix
@@ -192,7 +235,7 @@ def sized_plant(t_rec, t_inf, air_k, water_k, flow, water_flow, return_k, water_
         out[BLOWER_POWER_W, b] = fan
         out[Q_AHU_W, b] = q_ahu
         out[PUMP_POWER_W, b] = pump
-        out[BOILER_GAS_W, b] = (to_water + max(q_ahu, 0.0)) / p[BOILER_EFFICIENCY]
-        out[ELECTRICITY_RATE_W, b] = fan + pump + cooling
+        out[BOILER_GAS_W, b] = gas
+        out[ELECTRICITY_RATE_W, b] = fan + pump + cooling + heating
         out[SUPPLY_WATER_K, b] = supply
     return out
