@@ -18,8 +18,9 @@ boiler's water for free (return water read from the discharge air). Here instead
   heating, over `boiler_efficiency`; or, with `heat_source="heat_pump"`, an air-source heat pump gives that heat
   (its water at the setpoint at once: no tank; its casing's loss) for electricity at upstream sbsim's COP,
   clamp(COP_7C + 0.05 (T_out - 7 C), 1, 5), up to `heat_pump_capacity_w`, and an electric backup heater (COP 1)
-  gives what exceeds it (upstream's heat pump delivers that part for nothing); the pump draws V rho g H / eta for the water's volume flow; the supply fan
-  draws its design power times the part-load curve of the flow's share of the design flow.
+  gives what exceeds it (upstream's heat pump delivers that part for nothing); the pump draws V rho g H / eta
+  for the water's volume flow; the supply fan draws its design power times the part-load curve of the flow's
+  share of the design flow.
 
 `sized_setup` and `sized_plant` take the place of `step_kernels.hvac_setup` and `step_kernels.plant` and return
 the same arrays; `step_kernels.costs_and_comfort` prices them. Imports the simulator core and `hvac`.
