@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from sbdata.sim.errors import WeatherError
 from sbdata.sim.inputs.clock import iso_utc, local_fields, parse_time
+from sbdata.sim.inputs.exogenous import sky_cover_pct
 from sbdata.sim.inputs.weather import ReplayWeather, SinusoidWeather, Weather
 from sbdata.sim.plan.floorplan import FloorPlan, load_plan
 from sbdata.sim.plan.plan_generator import generate_sb1_plan
@@ -244,6 +245,13 @@ def build(config: SimulationConfig) -> tuple[Building, float]:
             f"the weather does not cover the simulated period {iso_utc(times[0])} to {iso_utc(times[-1])}: {exc}"
         ) from exc
     building = make_building(load_floor_plan(config), weather, physics=config.physics)
+    if building.physics.solar_gains:  # the sun of each step, at its middle, under the file's sky cover
+        try:
+            sky_cover_pct(weather, times[:-1] + 0.5 * STEP_S, building.solar)
+        except WeatherError as exc:
+            raise WeatherError(
+                f"the sky cover does not cover the simulated period {iso_utc(times[0])} to {iso_utc(times[-1])}: {exc}"
+            ) from exc
     if building.dt != STEP_S:
         raise ValueError(f"the building's time step is {building.dt} s; this runner assumes {STEP_S} s")
     return building, start

@@ -3,6 +3,7 @@ checks, the configuration's validation, the window areas of a plan and the weath
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from datetime import UTC, datetime
 
@@ -338,3 +339,101 @@ def test_the_public_weather_file_has_sky_cover(weather_csv):
     assert gains.shape == (288, 2) and gains.max() > 0.0
     with pytest.raises(WeatherError, match="irradiance data do not cover the run: 2024-01-01"):
         solar.cloud_cover_at(np.array([_epoch(2024, 1, 1)]), times, cover, source=str(weather_csv))
+
+
+# ------------------------------------------------------------------------ the weather's sky cover in the gains
+
+
+def _sun_of_a_day(weather, cfg, start, n_steps=24, dt=300.0):
+    from sbdata.sim.config import OccupancyConfig, ScheduleConfig
+    from sbdata.sim.inputs.exogenous import exogenous
+    from sbdata.sim.physics import Physics
+
+    windows = np.array([[0.0, 2.0, 3.0, 1.0], [4.0, 0.0, 0.0, 0.0]])
+    exo = exogenous(np.array([start]), n_steps, dt, weather, ScheduleConfig(), OccupancyConfig(), 2, Physics(), [1],
+                    None, None, (cfg, windows))  # fmt: skip
+    return exo.gains_w[0], start + dt * np.arange(n_steps) + dt / 2, windows
+
+
+def test_a_replay_files_sky_cover_drives_the_solar_gains_at_each_step(tmp_path):
+    from sbdata.sim.inputs.weather import ReplayWeather
+
+    rows = [
+        (f"20230701-{h:02d}00", 60.0, c) for h, c in zip(range(16, 24), (0, 25, -9999, 50, 100, 75, 0, 25), strict=True)
+    ]
+    weather = ReplayWeather.from_csv(_write_weather(tmp_path / "w.csv", rows))
+    times, cover = weather.sky_cover
+    assert len(times) == 7 and cover.tolist() == [0.0, 25.0, 50.0, 100.0, 75.0, 0.0, 25.0]
+    start = _epoch(2023, 7, 1, 17, 0)  # 10:00 PDT, two hours of 5-min steps
+    gains, mid, windows = _sun_of_a_day(weather, SolarConfig(), start)
+    at = solar.cloud_cover_at(mid, times, cover)
+    assert at.min() < at.max()  # the cover changes within the run
+    expected = solar.solar_gains_w(mid, windows, SolarConfig(cloud_model="linear"), at)
+    np.testing.assert_allclose(gains, expected, rtol=1e-12)
+    clear, _, _ = _sun_of_a_day(weather, SolarConfig(weather_sky_cover=False), start)
+    np.testing.assert_allclose(clear, solar.solar_gains_w(mid, windows, SolarConfig()), rtol=1e-12)
+    # clouds dim the sunny façades; DISC's split of the cloudy sky gives the north façade more diffuse light
+    assert gains[:, 0].sum() < clear[:, 0].sum() and gains[:, 1].sum() > clear[:, 1].sum()
+    # weather without a sky cover (a file without the column, the sinusoid) keeps the configured clear sky
+    plain = ReplayWeather.from_csv(_write_weather(tmp_path / "p.csv", [(t, f, 0) for t, f, _ in rows]))
+    bare = ReplayWeather(plain.times, plain.temps_k, plain.source)
+    np.testing.assert_allclose(_sun_of_a_day(bare, SolarConfig(), start)[0], clear, rtol=1e-12)
+
+
+def test_a_run_the_sky_cover_does_not_cover_is_one_line_naming_its_span(tmp_path):
+    from sbdata.sim.inputs.weather import ReplayWeather
+
+    rows = [(f"20230701-{h:02d}00", 60.0, -9999 if h > 18 else 25) for h in range(16, 24)]
+    weather = ReplayWeather.from_csv(_write_weather(tmp_path / "w.csv", rows))
+    with pytest.raises(WeatherError) as info:
+        _sun_of_a_day(weather, SolarConfig(), _epoch(2023, 7, 1, 18, 0))  # runs to 20:00 UTC
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("irradiance data do not cover the run: 2023-07-01T18:02:30")
+    assert "covers 2023-07-01T16:00:00+00:00 to 2023-07-01T18:00:00+00:00" in message
+    empty = ReplayWeather.from_csv(_write_weather(tmp_path / "e.csv", [(t, f, -9999) for t, f, _ in rows]))
+    with pytest.raises(WeatherError, match="has 0 valid SkyCoverage values"):
+        _sun_of_a_day(empty, SolarConfig(), _epoch(2023, 7, 1, 17, 0))
+    with pytest.raises(ValueError, match="weather_sky_cover must be True or False, got 1"):
+        SolarConfig(weather_sky_cover=1)
+
+
+def test_the_public_files_sky_cover_reaches_a_realistic_building(weather_csv):
+    from sbdata.sim.inputs.weather import ReplayWeather
+    from sbdata.sim.profiles import REALISTIC_BUILDING
+    from sbdata.sim.simulator import make_building, reset
+
+    weather = ReplayWeather.from_csv(weather_csv)
+    for a, b in zip(weather.sky_cover, solar.cloud_cover_from_csv(weather_csv), strict=True):
+        np.testing.assert_array_equal(a, b)
+    plan = generate_sb1_plan(scale=0.3, cell_size_m=REALISTIC_BUILDING.cell_size_m)
+    building = make_building(plan, weather, physics="realistic")
+    state = reset(building, SB1_START_UTC, n_steps=288)
+    mid = state.exo.t[0, :-1] + 150.0
+    cover = solar.cloud_cover_at(mid, *weather.sky_cover)
+    sun = solar.solar_gains_w(mid, building.windows, SolarConfig(cloud_model="linear"), cover)
+    no_sun = dataclasses.replace(building, physics=building.physics.replace(solar_gains=False))
+    gains = state.exo.gains_w[0] - reset(no_sun, SB1_START_UTC, n_steps=288).exo.gains_w[0]
+    np.testing.assert_allclose(gains, sun, rtol=1e-9, atol=1e-9)
+    # the file's sky cover spans its temperatures; one cut short stops the reset of a day past it
+    times, cover = weather.sky_cover
+    short = dataclasses.replace(building, weather=dataclasses.replace(weather, sky_cover=(times[:48], cover[:48])))
+    with pytest.raises(
+        WeatherError, match=r"do not cover the run: .* covers 2023-06-30T17:00:00\+00:00 to 2023-07-02T16"
+    ):
+        reset(short, SB1_START_UTC, n_steps=288)
+
+
+def test_the_runner_refuses_a_run_past_the_sky_cover_before_it_starts(tmp_path):
+    from sbdata.simulate import SimulationConfig, build
+
+    plan = tmp_path / "plan.npy"
+    np.save(plan, generate_sb1_plan(scale=0.3, cell_size_m=0.2))
+    rows = [(f"20230706-{h:02d}00", 60.0, 25 if h < 9 else -9999) for h in range(24)]
+    csv = str(_write_weather(tmp_path / "w.csv", rows))
+    config = SimulationConfig(plan_path=str(plan), weather_csv=csv, start="2023-07-05T23:00", steps=36)
+    with pytest.raises(WeatherError) as info:
+        build(dataclasses.replace(config, physics="realistic"))
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("the sky cover does not cover the simulated period")
+    assert "which covers 2023-07-06T00:00:00+00:00 to 2023-07-06T08:00:00+00:00" in message
+    build(config)  # the sbsim profile has no solar gains: its run is covered by the temperatures

@@ -8,17 +8,19 @@ the sequence of query times and the seed, never on the HVAC, so the whole day is
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from sbdata.sim.config import GainsConfig, OccupancyConfig, ScheduleConfig
 from sbdata.sim.costs import tariffs
+from sbdata.sim.errors import WeatherError
 from sbdata.sim.inputs.clock import local_fields
 from sbdata.sim.inputs.gains import internal_gains
 from sbdata.sim.inputs.occupancy import occupancy_trace
 from sbdata.sim.inputs.schedule import comfort_mode, temperature_window
-from sbdata.sim.inputs.solar import SolarConfig, solar_gains_w
+from sbdata.sim.inputs.solar import SolarConfig, cloud_cover_at, solar_gains_w
 from sbdata.sim.inputs.weather import Weather
 from sbdata.sim.physics import Physics
 
@@ -65,7 +67,7 @@ def exogenous(
     """Exogenous inputs of episodes starting at `start_utc` (B,), each `n_steps` steps of `dt` s; with `gains`,
     the internal gains of zones of floor area `zone_area_m2` (Z,) m2 too (their occupants: the reward's); with
     `solar` (its configuration and the zones' (Z, 4) window areas, m2), the sun through the windows, at the
-    middle of each step."""
+    middle of each step, under the weather's sky cover where it has one (`sky_cover_pct`)."""
     start = np.asarray(start_utc, np.float64).reshape(-1)
     t = start[:, None] + dt * np.arange(n_steps + 1)[None, :]
     # Every calendar quantity is computed once per distinct time: a batch usually shares one clock.
@@ -92,7 +94,10 @@ def exogenous(
     if solar is not None:
         mid = t[:, :-1] + 0.5 * dt
         times, where = np.unique(mid, return_inverse=True)
-        sun = solar_gains_w(times, solar[1], solar[0])[where.reshape(mid.shape)]  # (B, N, Z)
+        cfg, cover = solar[0], sky_cover_pct(weather, times, solar[0])
+        if cover is not None:
+            cfg = dataclasses.replace(cfg, cloud_model="linear")
+        sun = solar_gains_w(times, solar[1], cfg, cover)[where.reshape(mid.shape)]  # (B, N, Z)
         heat = sun if heat is None else heat + sun
     return Exogenous(
         t=t,
@@ -109,3 +114,19 @@ def exogenous(
         gains_w=heat,
         gains_electricity_w=electricity,
     )
+
+
+def sky_cover_pct(weather: Weather, times_utc: np.ndarray, solar: SolarConfig) -> np.ndarray | None:
+    """The weather's sky cover (%) at `times_utc` when `solar.weather_sky_cover` and the weather has one
+    (`ReplayWeather.sky_cover`), else None; a `WeatherError` ("irradiance data do not cover the run: ...",
+    naming the samples' span) where it does not cover every time."""
+    samples = getattr(weather, "sky_cover", None)
+    if not solar.weather_sky_cover or samples is None:
+        return None
+    source = getattr(weather, "source", "")
+    if len(samples[0]) < 2:
+        raise WeatherError(
+            f"irradiance data do not cover the run: the sky cover of {source!r} has {len(samples[0])} valid "
+            "SkyCoverage values (at least 2 are needed)"
+        )
+    return cloud_cover_at(times_utc, samples[0], samples[1], source=source)

@@ -7,7 +7,9 @@ Pure functions over arrays, SI units (W, m², degrees), times as epoch seconds U
 - `irradiance`: global, direct-normal and diffuse horizontal irradiance and the sun's position;
 - `facade_irradiance`: plane-of-array irradiance on the four vertical plan façades;
 - `solar_gains_w`: the heat (W) the sun puts into each zone through its windows;
-- `cloud_cover_from_csv` / `cloud_cover_at`: the sky cover of an sbsim-format weather file, on step times.
+- `cloud_cover_from_csv` (`sbdata.sim.inputs.weather`'s) / `cloud_cover_at`: the sky cover of an sbsim-format
+  weather file, on step times (`ReplayWeather.sky_cover` holds it; `sbdata.sim.inputs.exogenous` feeds it to
+  the gains when `SolarConfig.weather_sky_cover`).
 
 Upstream sbsim's model (google/sbsim `smart_control/simulator/solar_radiation.py`): Mountain View site,
 pvlib clear sky (Ineichen, Linke turbidity from pvlib's table) or its 'linear' cloud model
@@ -25,7 +27,6 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 from numbers import Integral, Real
-from pathlib import Path
 from typing import Protocol
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
@@ -35,13 +36,13 @@ import pvlib
 
 from sbdata.sim.errors import WeatherError
 from sbdata.sim.inputs.clock import iso_utc
+from sbdata.sim.inputs.weather import MISSING_SKY_COVER, cloud_cover_from_csv  # noqa: F401 - this module's API
 
 FACADES = ("top", "right", "bottom", "left")
 PLAN_AZIMUTH_DEG = (0.0, 90.0, 180.0, 270.0)  # of each plan façade's outward normal when plan "up" is North
 FACADE_TILT_DEG = 90.0
 CLOUD_MODELS = ("clearsky", "linear")
 LINEAR_CLOUD_FACTOR = 0.8  # upstream: GHI = GHI_clear * (1 - 0.8 * cc / 100)
-MISSING_SKY_COVER = -9999.0  # what the sbsim-format weather files write for a missing value
 
 # (row step, column step) from a CV with an exposed face towards the inside of the building, per façade.
 _INWARD = {"top": (1, 0), "right": (0, -1), "bottom": (-1, 0), "left": (0, 1)}
@@ -90,6 +91,10 @@ class SolarConfig:
     passed to the functions) and splits it with DISC. Unlike upstream, 'linear' with 0 % is not the clear sky:
     its DNI/DHI split comes from DISC.
 
+    `weather_sky_cover` True: when the building's weather carries a sky cover (`ReplayWeather.sky_cover`, a
+    replay file's `SkyCoverage` column), the 'linear' model runs on it, interpolated to each step, in place of
+    `cloud_model` and `cloud_cover_pct` (`sbdata.sim.inputs.exogenous`); weather without one keeps them.
+
     `altitude_m` None lets pvlib look the site's altitude up (about −2 m at the default site).
     """
 
@@ -103,6 +108,7 @@ class SolarConfig:
     albedo: float = 0.25
     cloud_model: str = "clearsky"
     cloud_cover_pct: float = 0.0
+    weather_sky_cover: bool = True
 
     def __post_init__(self) -> None:
         lat = _number("latitude_deg", self.latitude_deg)
@@ -136,6 +142,8 @@ class SolarConfig:
         cover = _number("cloud_cover_pct", self.cloud_cover_pct)
         if not 0.0 <= cover <= 100.0:
             raise ValueError(f"cloud_cover_pct must be in [0, 100] %, got {self.cloud_cover_pct!r}")
+        if not isinstance(self.weather_sky_cover, bool):
+            raise ValueError(f"weather_sky_cover must be True or False, got {self.weather_sky_cover!r}")
 
 
 def facade_azimuths_deg(cfg: SolarConfig) -> np.ndarray:
@@ -331,46 +339,6 @@ def solar_gains_w(
 
 
 # ------------------------------------------------------------------------------------------- cloud cover
-
-
-def cloud_cover_from_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """The sky cover of an sbsim-format weather file: (times_utc, cover_pct), its valid samples in time order.
-
-    Reads `Time` (YYYYMMDD-HHMM, UTC) and `SkyCoverage` (%, 0 clear to 100 overcast); rows whose sky cover is
-    missing (the files write -9999, or leave it empty) are dropped.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise WeatherError(f"weather file {str(path)!r} does not exist")
-    try:
-        frame = pd.read_csv(path, usecols=lambda c: c in ("Time", "SkyCoverage"))
-    except (ValueError, OSError, UnicodeDecodeError) as exc:
-        raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
-    missing = {"Time", "SkyCoverage"} - set(frame.columns)
-    if missing:
-        raise WeatherError(
-            f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: the sky cover needs 'Time' "
-            "(YYYYMMDD-HHMM, UTC) and 'SkyCoverage' (%)"
-        )
-    try:
-        stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
-    except (ValueError, TypeError) as exc:
-        raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
-    cover = pd.to_numeric(frame["SkyCoverage"], errors="coerce").to_numpy(np.float64)
-    times = ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
-    valid = np.isfinite(cover) & (cover != MISSING_SKY_COVER)
-    bad = valid & ((cover < 0.0) | (cover > 100.0))
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise WeatherError(f"weather file {str(path)!r}: SkyCoverage {cover[k]:g} in data row {k} is not in [0, 100] %")
-    times, cover = times[valid], cover[valid]
-    if len(times) < 2:
-        raise WeatherError(f"weather file {str(path)!r} has {len(times)} valid SkyCoverage values; it needs 2")
-    order = np.argsort(times, kind="stable")
-    times, cover = times[order], cover[order]
-    if np.any(np.diff(times) == 0):
-        raise WeatherError(f"weather file {str(path)!r} repeats a timestamp")
-    return times, cover
 
 
 def cloud_cover_at(

@@ -1,4 +1,5 @@
-"""Outdoor temperature: replay of sbsim-format CSV files and sbsim's diurnal sinusoid (spec §4)."""
+"""Outdoor temperature: replay of sbsim-format CSV files and sbsim's diurnal sinusoid (spec §4); a replay file's sky
+cover (`SkyCoverage`, for the realistic profile's solar gains)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from sbdata.sim.errors import WeatherError
 from sbdata.sim.inputs.clock import iso_utc, local_fields
 
 CELSIUS_SUSPECT_MAX_F = 50.0  # a whole file below 10 °C is more often a °C column than a cold record
+MISSING_SKY_COVER = -9999.0  # what the sbsim-format weather files write for a missing value
 
 
 class WeatherUnitWarning(UserWarning):
@@ -27,13 +29,15 @@ class ReplayWeather:
     """Linear interpolation of an hourly `Time` (YYYYMMDD-HHMM, UTC) / `TempF` series, in K.
 
     `max_gap_s` is the longest gap between samples that may be interpolated across (sbsim
-    interpolates across any gap; the SB1 file's longest is 6 h).
+    interpolates across any gap; the SB1 file's longest is 6 h). `sky_cover` is the file's `SkyCoverage`
+    column, its valid samples (times, %), when it has one (`cloud_cover_from_csv`); None otherwise.
     """
 
     times: np.ndarray  # epoch seconds, increasing
     temps_k: np.ndarray
     source: str = ""
     max_gap_s: float = 6 * 3600.0
+    sky_cover: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def from_csv(cls, path: str | Path, max_gap_s: float = 6 * 3600.0) -> ReplayWeather:
@@ -73,7 +77,11 @@ class ReplayWeather:
                 WeatherUnitWarning,
                 stacklevel=2,
             )
-        return cls(times, (temp_f - 32.0) * 5.0 / 9.0 + 273.15, str(path), max_gap_s)
+        sky = None
+        if "SkyCoverage" in frame.columns:
+            cover = pd.to_numeric(frame["SkyCoverage"], errors="coerce").to_numpy(np.float64)
+            sky = _sky_samples(path, times, cover[order], order)
+        return cls(times, (temp_f - 32.0) * 5.0 / 9.0 + 273.15, str(path), max_gap_s, sky)
 
     def temperature(self, t_utc: np.ndarray) -> np.ndarray:
         """Outdoor temperature (K) at epoch seconds `t_utc`; errors outside the file or across long gaps."""
@@ -97,6 +105,55 @@ class ReplayWeather:
                 f"{self.max_gap_s / 3600:.1f} h may be interpolated"
             )
         return np.interp(t, self.times, self.temps_k)
+
+
+def cloud_cover_from_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """The sky cover of an sbsim-format weather file: (times_utc, cover_pct), its valid samples in time order.
+
+    Reads `Time` (YYYYMMDD-HHMM, UTC) and `SkyCoverage` (%, 0 clear to 100 overcast); rows whose sky cover is
+    missing (the files write -9999, or leave it empty) are dropped.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WeatherError(f"weather file {str(path)!r} does not exist")
+    try:
+        frame = pd.read_csv(path, usecols=lambda c: c in ("Time", "SkyCoverage"))
+    except (ValueError, OSError, UnicodeDecodeError) as exc:
+        raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
+    missing = {"Time", "SkyCoverage"} - set(frame.columns)
+    if missing:
+        raise WeatherError(
+            f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: the sky cover needs 'Time' "
+            "(YYYYMMDD-HHMM, UTC) and 'SkyCoverage' (%)"
+        )
+    try:
+        stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
+    except (ValueError, TypeError) as exc:
+        raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
+    times = ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
+    order = np.argsort(times, kind="stable")
+    if np.any(np.diff(times[order]) == 0):
+        raise WeatherError(f"weather file {str(path)!r} repeats a timestamp")
+    cover = pd.to_numeric(frame["SkyCoverage"], errors="coerce").to_numpy(np.float64)
+    times, cover = _sky_samples(path, times[order], cover[order], order)
+    if len(times) < 2:
+        raise WeatherError(f"weather file {str(path)!r} has {len(times)} valid SkyCoverage values; it needs 2")
+    return times, cover
+
+
+def _sky_samples(path: Path, times: np.ndarray, cover: np.ndarray, rows: np.ndarray | None = None) -> tuple:
+    """The valid (times, %) of a time-ordered `SkyCoverage` column; values outside [0, 100] % raise, naming the
+    data row (`rows`: the data row of each sample, by default the order of the file)."""
+    cover = np.asarray(cover, np.float64)
+    valid = np.isfinite(cover) & (cover != MISSING_SKY_COVER)
+    bad = valid & ((cover < 0.0) | (cover > 100.0))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        row = k if rows is None else int(rows[k])
+        raise WeatherError(
+            f"weather file {str(path)!r}: SkyCoverage {cover[k]:g} in data row {row} is not in [0, 100] %"
+        )
+    return times[valid], cover[valid]
 
 
 @dataclass(frozen=True)
