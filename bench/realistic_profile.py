@@ -50,6 +50,7 @@ PARTS = {
     "sbsim's plant": {"plant": "sbsim"},
     "Jacobi, not direct": {"solver": "jacobi", "series_faces": False, "interior_mass": False, "plant": "sbsim"},
     "heat pump, not boiler": {"@plant": {"heat_source": "heat_pump"}},
+    "with interior radiation": {"interior_radiation": True},
 }
 
 
@@ -139,6 +140,7 @@ def main() -> None:
         help="constant WATER/AIR setpoints (K)",
     )  # fmt: skip
     parser.add_argument("--parts", action="store_true", help="each part's effect under the first policy instead")
+    parser.add_argument("--only", nargs="*", help="--parts: only these rows (their labels)")
     parser.add_argument("--sky", help="replay this weather file with and without its sky cover instead")
     parser.add_argument("--start", default="2023-07-10", help="--sky: the first reported local day")
     parser.add_argument("--days", type=int, default=7, help="--sky: days reported")
@@ -154,6 +156,8 @@ def main() -> None:
         if args.parts:
             water, air = (float(v) for v in args.policies[0].split("/"))
             for label, change in PARTS.items():
+                if args.only and label not in args.only:
+                    continue
                 building = part_building(plan, weather, change)
                 t = time.perf_counter()
                 print(row(label, design_day(building, season, water, air), time.perf_counter() - t), flush=True)

@@ -80,11 +80,19 @@ def measure_profile(profile: str, steps: int, repeats: int) -> dict:
     from sbdata.sim.profiles import get_profile
     from sbdata.sim.simulator import make_building, reset, step
 
-    cell = get_profile(profile).building.cell_size_m
+    name, _, option = profile.partition("+")  # "realistic+radiation": with Physics.interior_radiation
+    base = get_profile(name)
+    cell = base.building.cell_size_m
     plan = generate_sb1_plan(scale=1.0, cell_size_m=cell)
     weather = ReplayWeather.from_csv(SHARED / "data/local_weather_moffett_field_20230701_20231122.csv")
     t = time.perf_counter()
-    building = make_building(plan, weather, physics=profile)
+    if option == "radiation":
+        physics = base.physics.replace(interior_radiation=True)
+        building = make_building(
+            plan, weather, physics=physics, config=base.building, plant=base.plant, gains=base.gains
+        )
+    else:
+        building = make_building(plan, weather, physics=profile)
     build_s = time.perf_counter() - t
     best = np.inf
     for _ in range(repeats):
@@ -112,11 +120,11 @@ def child(name: str, args: argparse.Namespace, numpy_code: bool = False, profile
 
 
 def profiles_table(args: argparse.Namespace) -> None:
-    print(f"{'profile':>9} {'cell m':>6} {'cells':>8} {'build s':>8} {'s/step':>8} {'peak GB':>8}")
-    for name in ("sbsim", "realistic"):
+    print(f"{'profile':>19} {'cell m':>6} {'cells':>8} {'build s':>8} {'s/step':>8} {'peak GB':>8}")
+    for name in ("sbsim", "realistic", "realistic+radiation"):
         r = child(name, args, profile=True)
         print(
-            f"{name:>9} {r['cell_m']:>6.1f} {r['cells']:>8} {r['build_s']:>8.2f} {r['s_per_step']:>8.4f} "
+            f"{name:>19} {r['cell_m']:>6.1f} {r['cells']:>8} {r['build_s']:>8.2f} {r['s_per_step']:>8.4f} "
             f"{r['peak_rss_gb']:>8.2f}",
             flush=True,
         )

@@ -13,6 +13,7 @@ from sbdata.sim.config import BuildingConfig, Material
 from sbdata.sim.physics import Physics
 from sbdata.sim.plan.floorplan import preprocess_plan
 from sbdata.sim.plan.plan_generator import generate_sb1_plan
+from sbdata.sim.thermal import radiation
 from sbdata.sim.thermal.grid import build_thermal_grid, jacobi_solve_reference
 from sbdata.sim.thermal.implicit import build_implicit_grid, heat_balance, implicit_step, iterative_step
 
@@ -114,8 +115,11 @@ def test_the_mass_node_is_sbsims_picard_iteration_converged(plan):
     grid = build_implicit_grid(plan, CONFIG, mass_material)
     temp, mass, q, t_inf = _state(plan, grid, batch=1)
     new, new_mass = implicit_step(grid, temp, mass, q, t_inf)
-    t0m = mass_material.density * mass_material.heat_capacity * CONFIG.floor_height_m**2 / (
-        mass_material.conductivity * CONFIG.time_step_s
+    t0m = (
+        mass_material.density
+        * mass_material.heat_capacity
+        * CONFIG.floor_height_m**2
+        / (mass_material.conductivity * CONFIG.time_step_s)
     )
     assert t0m == pytest.approx(120_000.0)
     has = grid.mass_storage > 0
@@ -171,3 +175,101 @@ def test_the_factor_is_reused_across_steps_and_buildings(plan):
 def test_bad_settings_are_named(plan, kwargs, message):
     with pytest.raises(ValueError, match=message):
         build_implicit_grid(plan, CONFIG, **kwargs)
+
+
+# ------------------------------------------------------------------------------- interior longwave radiation
+
+# Upstream sbsim's building_radiation_utils_test.py: three surfaces, emissivities and view factors, its A~^-1 and
+# IFA_inv, and the net flux leaving each at 1200, 500 and 1102 K.
+UPSTREAM_EPS = np.array([0.8, 0.4, 0.8])
+UPSTREAM_F = np.array([[0.0, 0.5, 0.5], [0.5, 0.0, 0.5], [0.5, 0.5, 0.0]])
+
+
+def test_the_exchange_matrix_is_upstreams_on_its_test_case():
+    a_inv = radiation.a_tilde_inverse(UPSTREAM_EPS, UPSTREAM_F)
+    np.testing.assert_allclose(a_inv, [[0.83982684, 0.04761905, 0.11255411], [0.28571429, 0.42857143, 0.28571429],
+                                       [0.11255411, 0.04761905, 0.83982684]], atol=1e-8)  # fmt: skip
+    ifa = radiation.exchange_matrix(UPSTREAM_EPS, UPSTREAM_F)
+    np.testing.assert_allclose(ifa, [[0.64069264, -0.19047619, -0.45021645], [-0.19047619, 0.38095238, -0.19047619],
+                                     [-0.45021645, -0.19047619, 0.64069264]], atol=1e-8)  # fmt: skip
+    q = radiation.net_flux_leaving(np.array([1200.0, 500.0, 1102.0]), ifa)
+    np.testing.assert_allclose(q, [3.70061961e4, -3.69724724e4, -3.37237040e1], rtol=1e-8)
+    assert np.allclose(ifa.sum(axis=1), 0.0, atol=1e-12)  # a closed enclosure: nothing at a uniform temperature
+
+
+def test_the_rooms_star_is_upstreams_radiosity_under_uniform_view_factors_and_linearises_it():
+    """With F_ij = A_j / sum(A) upstream's exchange matrix is exactly the star through the room's node; about the
+    mean temperature the star's conductances 4 sigma T_m^3 eps A give upstream's T^4 exchange to 1% of its largest."""
+    rng = np.random.default_rng(4)
+    area = 0.6 * rng.integers(1, 3, 12)
+    eps = rng.uniform(0.5, 0.95, 12)
+    f = np.broadcast_to(area / area.sum(), (12, 12))
+    temps = 294.0 + rng.uniform(-1.5, 1.5, 12)
+    exact = radiation.net_flux_leaving(temps, radiation.exchange_matrix(eps, f))
+    np.testing.assert_allclose(radiation.star_flux_leaving(temps, eps, area), exact, rtol=1e-9, atol=1e-9)
+    g = radiation.radiative_coefficient(294.0) * eps * area
+    node = (g @ temps) / g.sum()
+    gain = g * (node - temps)  # W into each surface, the linearised star
+    assert np.max(np.abs(gain + area * exact)) <= 0.01 * np.max(np.abs(area * exact))  # within 1.5 K of T_m
+    assert abs(gain.sum()) < 1e-12 * np.abs(gain).sum() and radiation.radiative_coefficient(294.0) == pytest.approx(
+        5.763, abs=1e-3)  # fmt: skip
+
+
+def test_interior_radiation_conserves_energy_and_is_the_eliminated_exchange(plan):
+    """The radiant nodes are in the matrix: the step still closes the energy ledger to rounding, equals the system
+    in which each room's nodes are eliminated (every pair of its walls coupled by G_i G_j / sum(G)), and leaves a
+    uniform building at the outdoor temperature as it is."""
+    grid = build_implicit_grid(plan, CONFIG, MASS, radiation=True)
+    plain = build_implicit_grid(plan, CONFIG, MASS)
+    assert grid.n_radiant == plan.n_zones and grid.matrix.shape == (grid.n + grid.n_radiant,) * 2
+    assert abs(grid.matrix - grid.matrix.T).max() == 0.0
+    temp, mass, q, t_inf = _state(plan, grid)
+    new, new_mass = implicit_step(grid, temp, mass, q, t_inf)
+    balance = heat_balance(grid, (temp, mass), (new, new_mass), q, t_inf)
+    scale = np.abs(balance["stored_air"]) + np.abs(balance["stored_mass"]) + np.abs(balance["lost"]) + balance["input"]
+    assert np.all(np.abs(balance["residual"]) <= 1e-9 * scale), balance
+    without = implicit_step(plain, temp, mass, q, t_inf)[0]
+    walls = (plan.interior_wall | plan.exterior_wall) & ~plan.exterior
+    assert np.max(np.abs(new - without)[:, walls]) > 1e-3  # radiation moves heat between the walls
+    # the rooms' nodes eliminated: a dense coupling of each room's walls, solved directly
+    n, r = grid.n, grid.n_radiant
+    a = grid.matrix.tocsr()
+    eliminated = (a[:n, :n] - a[:n, n:] @ sp.diags(1.0 / a.diagonal()[n:]) @ a[n:, :n]).tocsc()
+    rhs = (grid.storage * temp[0].ravel()[grid.unknowns] + q[0].ravel()[grid.unknowns] + grid.ambient * t_inf[0]
+           + grid.mass_weight() * mass[0])  # fmt: skip
+    np.testing.assert_allclose(spsolve(eliminated, rhs), new[0].ravel()[grid.unknowns], rtol=0, atol=1e-9)
+    assert r == len(np.unique(grid.radiant_node)) and np.all(grid.radiant_g > 0)
+    still = implicit_step(grid, np.full_like(temp, 285.0), np.full_like(mass, 285.0), np.zeros_like(q),
+                          np.array([285.0, 285.0]))  # fmt: skip
+    assert np.allclose(still[0], 285.0, atol=1e-9)
+
+
+def test_radiant_surfaces_of_one_room_exactly():
+    """A 3 x 4 room in a one-CV wall ring: its 14 wall faces on 14 wall CVs (the corners face no air), each
+    0.2 m x 3 m, at the envelope's emissivity; none of the outside's."""
+    from sbdata.sim.plan.floorplan import preprocess_plan as prep
+
+    room = np.full((9, 10), 2, np.int8)
+    room[2:7, 2:8] = 1
+    room[3:6, 3:7] = 0
+    fp = prep(room, 0.2, 5, 2, True)
+    s = radiation.radiant_surfaces(fp, CONFIG)
+    assert s.n_nodes == 1 and len(s.cell) == 14 and np.all(s.area_m2 == pytest.approx(0.6))
+    assert np.all(fp.exterior_wall.ravel()[s.cell]) and np.all(s.emissivity == 0.93)
+    assert s.conductance == pytest.approx(radiation.radiative_coefficient(294.0) * 0.93 * 0.6)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"interior_wall_emissivity": 0.0}, r"interior_wall_emissivity must be in \(0, 1\], got 0.0"),
+        ({"exterior_wall_emissivity": 1.5}, r"exterior_wall_emissivity must be in \(0, 1\], got 1.5"),
+        ({"radiation_mean_k": -3.0}, "radiation_mean_k must be a positive temperature"),
+    ],
+)
+def test_bad_radiation_settings_are_named(plan, change, message):
+    with pytest.raises(ValueError, match=message):
+        build_implicit_grid(plan, dataclasses.replace(CONFIG, **change), radiation=True)
+    with pytest.raises(ValueError, match="the iterative solve's error bound"):
+        grid = build_implicit_grid(plan, CONFIG, radiation=True)
+        iterative_step(grid, *_state(plan, grid))

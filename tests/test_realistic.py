@@ -117,6 +117,7 @@ def test_the_profiles_name_their_physics_and_keep_sbsims_building():
         (lambda: PlantConfig(boiler_efficiency=1.2), "boiler_efficiency must be in \\(0, 1\\], got 1.2"),
         (lambda: Physics(solver="direct"), "solver 'direct' solves the exact step"),
         (lambda: Physics(interior_mass=True), "interior_mass is a part of the exact implicit step"),
+        (lambda: Physics(interior_radiation=True), "interior_radiation is a part of the exact implicit step"),
         (lambda: Physics(plant="heat-pump"), "unknown plant 'heat-pump'"),
     ],
 )
@@ -145,6 +146,7 @@ def test_the_direct_step_and_the_simulators_grid_agree(building):
         {"interior_mass": False},
         {"internal_gains": False},
         {"plant": "sbsim"},
+        {"interior_radiation": True},  # off in the profile for now: switched on, it changes the day too
         {"solver": "jacobi", "series_faces": False, "interior_mass": False, "plant": "sbsim"},
     ],
 )

@@ -14,7 +14,15 @@ from dataclasses import dataclass
 
 SOLVERS = ("jacobi", "direct")
 PLANTS = ("sbsim", "sized")
-PROFILE_PARTS = ("solver", "series_faces", "interior_mass", "internal_gains", "solar_gains", "plant")
+PROFILE_PARTS = (
+    "solver",
+    "series_faces",
+    "interior_mass",
+    "internal_gains",
+    "solar_gains",
+    "plant",
+    "interior_radiation",
+)
 """The switches of the realistic profile's parts; every other field is an sbsim quirk."""
 
 
@@ -48,6 +56,7 @@ class Physics:
     internal_gains: bool = False  # occupants, lighting and plug loads heat the zone air (GainsConfig)
     solar_gains: bool = False  # sun through the façades' windows heats the zone air (SolarConfig, pvlib)
     plant: str = "sbsim"  # "sized": VAVs sized per zone, supply-air control, efficiencies (PlantConfig)
+    interior_radiation: bool = False  # direct: a room's walls exchange longwave radiation (off in realistic() for now)
 
     @classmethod
     def sbsim(cls) -> Physics:
@@ -119,6 +128,6 @@ class Physics:
                 "solver 'direct' solves the exact step, which stores rho*c_p once and couples each face to its own "
                 "neighbour: set cp_squared_capacity=False and mirrored_horizontal_neighbours=False"
             )
-        for name in ("series_faces", "interior_mass"):
+        for name in ("series_faces", "interior_mass", "interior_radiation"):
             if getattr(self, name) and self.solver != "direct":
                 raise ValueError(f"{name} is a part of the exact implicit step: it needs solver='direct'")

@@ -154,7 +154,8 @@ def make_building(
     terminals = None
     if physics.plant == "sized":  # sized on the exact step's steady state, whatever the fidelity that runs
         grid = thermal.implicit if fidelity == "grid" else None
-        grid = grid or build_implicit_grid(fp, config, None, "series" if physics.series_faces else "owner")
+        faces = "series" if physics.series_faces else "owner"
+        grid = grid or build_implicit_grid(fp, config, None, faces, physics.interior_radiation)
         peak_gains = gains if physics.internal_gains else None
         sun = None
         if physics.solar_gains:

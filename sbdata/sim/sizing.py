@@ -39,13 +39,14 @@ class Terminals:
 def steady_zone_heat(grid: ImplicitGrid, fp: FloorPlan, inside_k: float, outside_k: float) -> np.ndarray:
     """Heat (W, (Z,)) each zone's air takes in the steady state with every air CV at `inside_k` and the outdoor
     air at `outside_k`: > 0 where the zone loses heat (it must be heated), < 0 where heat enters it."""
-    zone = fp.zone_id.ravel()[grid.unknowns]
+    zone = np.concatenate([fp.zone_id.ravel()[grid.unknowns], np.full(grid.n_radiant, -1)])  # radiant nodes: -1
     air = zone >= 0
-    steady = (grid.matrix - sp.diags(grid.storage + grid.mass_weight())).tocsr()  # no storage: steady state
-    rhs = grid.ambient * outside_k
+    stored = grid.padded((grid.storage + grid.mass_weight())[None])[0]
+    steady = (grid.matrix - sp.diags(stored)).tocsr()  # no storage: steady state
+    rhs = grid.padded((grid.ambient * outside_k)[None])[0]
     walls = np.flatnonzero(~air)
     fixed = np.flatnonzero(air)
-    x = np.full(grid.n, float(inside_k))
+    x = np.full(len(zone), float(inside_k))
     x[walls] = spsolve(steady[walls][:, walls].tocsc(), rhs[walls] - steady[walls][:, fixed] @ x[fixed])
     need = steady[fixed] @ x - rhs[fixed]  # heat each air CV needs for its balance
     return np.bincount(zone[fixed], weights=need, minlength=fp.n_zones)

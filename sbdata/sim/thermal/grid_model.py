@@ -168,5 +168,6 @@ def build_grid_model(fp: FloorPlan, config: BuildingConfig, physics: Physics) ->
             config,
             config.interior_mass if physics.interior_mass else None,
             "series" if physics.series_faces else "owner",
+            physics.interior_radiation,
         ),
     )

@@ -23,12 +23,16 @@ and heat capacity c_m, coupled to that CV's air by K = k_m u v / z and storing r
 eliminated exactly from the linear system (its balance is linear in the air temperature), so it adds no
 unknown: T_m = (K T_air + S T_m^-) / (K + S) with S = rho_m c_m u v z / dt.
 
-Imports only the simulator core (config) and `plan`.
+Interior radiation (`sbdata.sim.thermal.radiation`): each room's wall CVs exchange longwave radiation through one
+node of the room, linearised, so the node (which stores nothing) is one more unknown of the same matrix, after
+the N CVs; the matrix stays symmetric and the exchange conserves energy.
+
+Imports only the simulator core (config), `plan` and `radiation`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -36,6 +40,7 @@ from scipy.sparse.linalg import splu
 
 from sbdata.sim.config import BuildingConfig, Material
 from sbdata.sim.plan.floorplan import EXTERIOR, FloorPlan
+from sbdata.sim.thermal.radiation import radiant_surfaces
 
 FACE_MODELS = ("series", "owner")
 
@@ -55,12 +60,22 @@ class ImplicitGrid:
     face_g: np.ndarray  # (F,) W/K: the conductance in the first CV's balance
     face_g_back: np.ndarray  # (F,) W/K: in the second CV's balance (equal to face_g for "series")
     time_step: float
-    matrix: sp.csr_matrix  # A (N, N), W/K
+    matrix: sp.csr_matrix  # A (N + R, N + R), W/K: the CVs, then the R rooms' radiant nodes
     factor: object  # scipy's SuperLU of A
+    radiant_from: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) a surface's CV unknown
+    radiant_node: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (S,) its room's node, 0..R-1
+    radiant_g: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (S,) W/K between them
+    n_radiant: int = 0  # R: rooms with radiant nodes (Physics.interior_radiation)
 
     @property
     def n(self) -> int:
         return len(self.unknowns)
+
+    def padded(self, b: np.ndarray) -> np.ndarray:
+        """(B, N) CV values followed by R zeros for the radiant nodes (which take no heat and store none)."""
+        if not self.n_radiant:
+            return b
+        return np.concatenate([b, np.zeros((b.shape[0], self.n_radiant))], axis=1)
 
     def mass_weight(self) -> np.ndarray:
         """K S / (K + S) per CV (W/K): what an eliminated mass node adds to its CV's diagonal."""
@@ -83,10 +98,11 @@ def _materials(fp: FloorPlan, cfg: BuildingConfig) -> tuple[np.ndarray, np.ndarr
 
 
 def build_implicit_grid(
-    fp: FloorPlan, cfg: BuildingConfig, mass: Material | None = None, faces: str = "series"
+    fp: FloorPlan, cfg: BuildingConfig, mass: Material | None = None, faces: str = "series", radiation: bool = False
 ) -> ImplicitGrid:
     """Assemble and factor the backward-Euler system of `fp` with `cfg`'s materials, CV size, floor height,
-    outside film and time step; `mass` gives every air CV an interior-mass node of that material."""
+    outside film and time step; `mass` gives every air CV an interior-mass node of that material; `radiation`
+    lets the walls of each room exchange longwave radiation (`sbdata.sim.thermal.radiation`)."""
     if faces not in FACE_MODELS:
         raise ValueError(f"unknown face model {faces!r}: allowed are {', '.join(FACE_MODELS)}")
     if mass is not None and not (mass.conductivity > 0 and mass.density > 0 and mass.heat_capacity > 0):
@@ -148,21 +164,27 @@ def build_implicit_grid(
         uv = flat(u * v)
         mass_storage[air] = mass.density * mass.heat_capacity * uv[air] * z / dt
         mass_coupling[air] = mass.conductivity * uv[air] / z
-    diagonal = storage + ambient + _mass_weight(mass_coupling, mass_storage)
+    radiant_from, radiant_node, radiant_g, n_radiant = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), 0
+    if radiation:
+        surfaces = radiant_surfaces(fp, cfg)
+        radiant_from, radiant_node = index.ravel()[surfaces.cell], surfaces.node
+        radiant_g, n_radiant = surfaces.conductance, surfaces.n_nodes
+    size = n + n_radiant
+    diagonal = np.concatenate([storage + ambient + _mass_weight(mass_coupling, mass_storage), np.zeros(n_radiant)])
     np.add.at(diagonal, face_from, face_g)
     np.add.at(diagonal, face_to, face_g_back)
-    matrix = sp.csr_matrix(
-        (
-            np.concatenate([diagonal, -face_g, -face_g_back]),
-            (np.concatenate([np.arange(n), face_from, face_to]), np.concatenate([np.arange(n), face_to, face_from])),
-        ),
-        shape=(n, n),
-    )
+    np.add.at(diagonal, radiant_from, radiant_g)
+    np.add.at(diagonal, n + radiant_node, radiant_g)
+    rows = np.concatenate([np.arange(size), face_from, face_to, radiant_from, n + radiant_node])
+    cols = np.concatenate([np.arange(size), face_to, face_from, n + radiant_node, radiant_from])
+    values = np.concatenate([diagonal, -face_g, -face_g_back, -radiant_g, -radiant_g])
+    matrix = sp.csr_matrix((values, (rows, cols)), shape=(size, size))
     factor = splu(matrix.tocsc(), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": faces == "series"})
     return ImplicitGrid(
         shape=fp.shape, unknowns=unknowns, storage=storage, ambient=ambient, mass_storage=mass_storage,
         mass_coupling=mass_coupling, face_from=face_from, face_to=face_to, face_g=face_g, face_g_back=face_g_back,
-        time_step=dt, matrix=matrix, factor=factor,
+        time_step=dt, matrix=matrix, factor=factor, radiant_from=radiant_from, radiant_node=radiant_node,
+        radiant_g=radiant_g, n_radiant=n_radiant,
     )  # fmt: skip
 
 
@@ -186,8 +208,9 @@ def implicit_step(
     temp = np.asarray(temp, np.float64)
     batch = temp.shape[0]
     t_inf = np.asarray(t_inf, np.float64).reshape(batch)
-    b = right_hand_side(grid, temp, mass, q, t_inf)
-    return _finish(grid, grid.factor.solve(np.ascontiguousarray(b.T)).T, mass, t_inf, temp.shape)
+    b = grid.padded(right_hand_side(grid, temp, mass, q, t_inf))
+    solved = grid.factor.solve(np.ascontiguousarray(b.T)).T
+    return _finish(grid, solved[:, : grid.n], mass, t_inf, temp.shape)
 
 
 def iterative_step(
@@ -206,6 +229,8 @@ def iterative_step(
     iterations (B,)."""
     if not np.array_equal(grid.face_g, grid.face_g_back):
         raise ValueError("the iterative solve needs the symmetric 'series' face model")
+    if grid.n_radiant:
+        raise ValueError("the iterative solve's error bound needs every unknown to store heat: no radiant nodes")
     temp = np.asarray(temp, np.float64)
     batch = temp.shape[0]
     t_inf = np.asarray(t_inf, np.float64).reshape(batch)
