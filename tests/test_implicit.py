@@ -229,8 +229,7 @@ def test_interior_radiation_conserves_energy_and_is_the_eliminated_exchange(plan
     scale = np.abs(balance["stored_air"]) + np.abs(balance["stored_mass"]) + np.abs(balance["lost"]) + balance["input"]
     assert np.all(np.abs(balance["residual"]) <= 1e-9 * scale), balance
     without = implicit_step(plain, temp, mass, q, t_inf)[0]
-    walls = (plan.interior_wall | plan.exterior_wall) & ~plan.exterior
-    assert np.max(np.abs(new - without)[:, walls]) > 1e-3  # radiation moves heat between the walls
+    assert np.max(np.abs(new - without)[:, plan.interior_wall]) > 1e-3  # radiation moves heat between the walls
     # the rooms' nodes eliminated: a dense coupling of each room's walls, solved directly
     n, r = grid.n, grid.n_radiant
     a = grid.matrix.tocsr()
@@ -244,26 +243,29 @@ def test_interior_radiation_conserves_energy_and_is_the_eliminated_exchange(plan
     assert np.allclose(still[0], 285.0, atol=1e-9)
 
 
-def test_radiant_surfaces_of_one_room_exactly():
-    """A 3 x 4 room in a one-CV wall ring: its 14 wall faces on 14 wall CVs (the corners face no air), each
-    0.2 m x 3 m, at the envelope's emissivity; none of the outside's."""
+def test_radiant_surfaces_of_two_rooms_exactly():
+    """Two 7 x 3 rooms, a one-CV partition between them: the envelope is two CVs thick (the plan's shell thickened,
+    its ends on the partition included), so each room's surfaces are the partition's 3 CVs between, one
+    0.2 m x 3 m face each; the envelope takes no part (as upstream's interior walls)."""
     from sbdata.sim.plan.floorplan import preprocess_plan as prep
 
-    room = np.full((9, 10), 2, np.int8)
-    room[2:7, 2:8] = 1
-    room[3:6, 3:7] = 0
-    fp = prep(room, 0.2, 5, 2, True)
+    rooms = np.full((13, 13), 2, np.int8)
+    rooms[2:11, 2:11] = 1
+    rooms[3:10, 3:6] = 0
+    rooms[3:10, 7:10] = 0
+    fp = prep(rooms, 0.2, 5, 2, True)
     s = radiation.radiant_surfaces(fp, CONFIG)
-    assert s.n_nodes == 1 and len(s.cell) == 14 and np.all(s.area_m2 == pytest.approx(0.6))
-    assert np.all(fp.exterior_wall.ravel()[s.cell]) and np.all(s.emissivity == 0.93)
-    assert s.conductance == pytest.approx(radiation.radiative_coefficient(294.0) * 0.93 * 0.6)
+    assert s.n_nodes == 2 and len(s.cell) == 6 and np.all(s.area_m2 == pytest.approx(0.6))
+    assert np.all(fp.interior_wall.ravel()[s.cell]) and np.array_equal(np.bincount(s.node), [3, 3])
+    assert set(s.cell[s.node == 0]) == set(s.cell[s.node == 1])  # the partition faces both rooms
+    assert s.conductance == pytest.approx(radiation.radiative_coefficient(294.0) * 0.8 * 0.6)
 
 
 @pytest.mark.parametrize(
     ("change", "message"),
     [
         ({"interior_wall_emissivity": 0.0}, r"interior_wall_emissivity must be in \(0, 1\], got 0.0"),
-        ({"exterior_wall_emissivity": 1.5}, r"exterior_wall_emissivity must be in \(0, 1\], got 1.5"),
+        ({"interior_wall_emissivity": 1.5}, r"interior_wall_emissivity must be in \(0, 1\], got 1.5"),
         ({"radiation_mean_k": -3.0}, "radiation_mean_k must be a positive temperature"),
     ],
 )

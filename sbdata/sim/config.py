@@ -34,10 +34,9 @@ class BuildingConfig:
     interior_wall: Material = Material(50.0, 1.0, 700.0)  # as intended; Physics decides on the gin swap
     air: Material = Material(50.0, 1.0, 700.0)
     interior_mass: Material = Material(21.0, 76.0, 880.0)  # Physics.interior_mass only: docs/physics.md
-    # Physics.interior_radiation only (`sbdata.sim.thermal.radiation`): upstream sbsim's wall emissivities, and the
-    # temperature the exchange is linearised about
+    # Physics.interior_radiation only (`sbdata.sim.thermal.radiation`): upstream sbsim's interior-wall emissivity,
+    # and the temperature the exchange is linearised about
     interior_wall_emissivity: float = 0.8
-    exterior_wall_emissivity: float = 0.93
     radiation_mean_k: float = 294.0
     diffuser_spacing: int = 10  # CVs
     diffuser_buffer: int = 3  # CVs

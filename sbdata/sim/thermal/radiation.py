@@ -9,9 +9,11 @@ tests). It keeps the flux on the right-hand side, a Picard iteration per step.
 Here the exchange is part of the exact implicit step's matrix instead (`sbdata.sim.thermal.implicit`), so the
 step stays one linear solve and conserves energy:
 
-- each surface is a wall CV (interior or exterior wall, its own temperature standing for its surface's, as
-  upstream's) with the faces it turns to one zone's air, of area A = faces x CV size x floor height, and the
-  emissivity of its material (upstream's defaults: 0.8 for interior walls, 0.93 for the envelope);
+- each surface is an interior-wall CV (its own temperature standing for its surface's, as upstream's) with the
+  faces it turns to one zone's air, of area A = faces x CV size x floor height, at upstream's interior-wall
+  emissivity 0.8. As upstream's, the envelope's CVs take no part: their temperature is that of the middle of
+  the wall, and exchanging radiation there would bypass half of its insulation (measured: with the envelope's
+  CVs in, the realistic building's steady-state UA rose by 44%);
 - the view factors are the uniform ones by area, F_ij = A_j / sum(A) over the room's surfaces (every surface sees
   the room's whole wall area, itself included by its own share, where upstream splits 1 / (surfaces in line of
   sight)). With them the radiosity solution is exactly a star: every surface exchanges with one node of the room,
@@ -85,19 +87,18 @@ class RadiantSurfaces:
 
 
 def _check(cfg: BuildingConfig) -> None:
-    for name in ("interior_wall_emissivity", "exterior_wall_emissivity"):
-        value = getattr(cfg, name)
-        if not (np.isfinite(value) and 0.0 < value <= 1.0):
-            raise ValueError(f"{name} must be in (0, 1], got {value!r}")
+    value = cfg.interior_wall_emissivity
+    if not (np.isfinite(value) and 0.0 < value <= 1.0):
+        raise ValueError(f"interior_wall_emissivity must be in (0, 1], got {value!r}")
     if not (np.isfinite(cfg.radiation_mean_k) and cfg.radiation_mean_k > 0):
         raise ValueError(f"radiation_mean_k must be a positive temperature (K), got {cfg.radiation_mean_k!r}")
 
 
 def radiant_surfaces(fp: FloorPlan, cfg: BuildingConfig) -> RadiantSurfaces:
-    """Every wall CV (not held at the outdoor temperature) with a face to a zone's air, per zone it faces."""
+    """Every interior-wall CV with a face to a zone's air, per zone it faces."""
     _check(cfg)
     h, w = fp.shape
-    wall = (fp.interior_wall | fp.exterior_wall) & ~fp.exterior
+    wall = fp.interior_wall & ~fp.exterior
     rows, cols = np.nonzero(wall)
     cells, zones = [], []
     for di, dj in ((0, 1), (0, -1), (1, 0), (-1, 0)):
@@ -112,6 +113,6 @@ def radiant_surfaces(fp: FloorPlan, cfg: BuildingConfig) -> RadiantSurfaces:
     zone, cell = pairs
     rooms, node = np.unique(zone, return_inverse=True)
     area = faces * cfg.cell_size_m * cfg.floor_height_m
-    emissivity = np.where(fp.exterior_wall.ravel()[cell], cfg.exterior_wall_emissivity, cfg.interior_wall_emissivity)
+    emissivity = np.full(len(cell), float(cfg.interior_wall_emissivity))
     conductance = radiative_coefficient(cfg.radiation_mean_k) * emissivity * area
     return RadiantSurfaces(cell, node, rooms, area, emissivity, conductance)
