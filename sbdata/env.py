@@ -33,7 +33,8 @@ INFO_KEYS = {
     "co2_kg": "carbon of the step (electricity + gas), kg CO2",
     "electricity_cost_capped_usd": "electricity cost at the rate capped at the reward's cap (what C2 sees), USD",
     "blower_power_w": "AHU fans, W",
-    "ahu_thermal_power_w": "|AHU heating or cooling of the supply air|, W (counted as electricity, as sbsim does)",
+    "ahu_thermal_power_w": "the AHU's heating and cooling electricity, W: sbsim's plant counts |heating or cooling of "
+    "the supply air| as electricity; the sized plant, its cooling coil's over its COP (and a heat pump's)",
     "pump_power_w": "boiler pump, W",
     "boiler_gas_w": "boiler natural gas, W",
     "electricity_rate_w": "fans + |AHU thermal| + pump, W",
@@ -120,6 +121,13 @@ class EnvCore:
             raise ActionError(f"action {a[row].tolist()} (building {row}) is outside [-1, 1]")
         native = self.action_low + (a + 1.0) * 0.5 * self.action_span
         return native[:, 0], native[:, 1]
+
+    def _ahu_electricity(self, out: dict) -> np.ndarray:
+        """The AHU's thermal electricity (W): |Q_AHU| on sbsim's plant; on the sized plant everything electric but
+        its fans and pump (the cooling coil over its COP, a heat pump), so fans + AHU + pump add up to the rate."""
+        if self.building.terminals is None:
+            return np.abs(out["q_ahu_w"])
+        return np.maximum(out["electricity_rate_w"] - out["blower_power_w"] - out["pump_power_w"], 0.0)
 
     # --- reset and step ----------------------------------------------------------------------
 
@@ -238,7 +246,7 @@ class EnvCore:
             "co2_kg": out["co2_kg"],
             "electricity_cost_capped_usd": out["electricity_cost_capped_usd"],
             "blower_power_w": out["blower_power_w"],
-            "ahu_thermal_power_w": np.abs(out["q_ahu_w"]),
+            "ahu_thermal_power_w": self._ahu_electricity(out),
             "pump_power_w": out["pump_power_w"],
             "boiler_gas_w": out["boiler_gas_w"],
             "electricity_rate_w": out["electricity_rate_w"],
