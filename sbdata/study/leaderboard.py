@@ -201,7 +201,7 @@ def merge(records: list[dict]) -> list[dict]:
             entry["converged_seeds"] = None  # an evaluated agent is not trained here
         entries.append(entry)
         where = (run["scenario"], entry["measured_on"])
-        if "water_bounds_k" not in run["params"]:  # the floor of the scenario's own action space
+        if not {"water_bounds_k", "air_bounds_k"} & set(run["params"]):  # the floor of the scenario's own action space
             baselines[where] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy"))
     for rs in groups.values():
         s0 = rs[0]["summary"]

@@ -29,8 +29,10 @@
     total = 50000
 
 Axes of a method (each a value or a list): sac: buffer, env_discount, gamma, observation,
-reward_weights, reward_weights_unoccupied, water_bounds_k, fixed_temperature, keep_demonstrations;
-offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied.
+reward_weights, reward_weights_unoccupied, water_bounds_k, air_bounds_k, fixed_temperature, keep_demonstrations;
+offline: dataset, total, env_discount, gamma, observation, reward_weights, reward_weights_unoccupied, water_bounds_k,
+air_bounds_k. The bounds (K, [low, high], within the devices' limits `sbdata.sim.simulator.*_SETPOINT_LIMITS_K`)
+are env keywords: they reach the run's `EnvConfig` and its id.
 Every method may also take scenarios and seeds (subsets of the study's) and budget (overrides, e.g.
 `stop_when_converged = true`; `bf16 = true`: the updates under bfloat16 autocast; `compile = true`: the
 updates compiled). A key a method cannot take, or an unknown key anywhere, is an error that names it.
@@ -61,7 +63,7 @@ BUDGET_KEYS = {
     "offline_eval_every",
     "batch_size",
 }
-ENV_AXES = {"observation", "reward_weights", "reward_weights_unoccupied", "water_bounds_k"}
+ENV_AXES = {"observation", "reward_weights", "reward_weights_unoccupied", "water_bounds_k", "air_bounds_k"}
 SAC_AXES = {"buffer", "env_discount", "gamma", "fixed_temperature", "keep_demonstrations"} | ENV_AXES
 OFFLINE_AXES = {"dataset", "total", "env_discount", "gamma"} | ENV_AXES
 DEFAULT_BUDGET = {
@@ -206,7 +208,8 @@ class StudySpec:
 
 
 METHOD_KEYS = {"name", "algorithm", "scenarios", "seeds", "budget"}  # a method's keys that are not grid axes
-VECTOR_AXES = ("reward_weights", "reward_weights_unoccupied", "water_bounds_k")  # one value is itself a list of numbers
+# the axes one value of which is itself a list of numbers
+VECTOR_AXES = ("reward_weights", "reward_weights_unoccupied", "water_bounds_k", "air_bounds_k")
 
 
 def _axis_values(key: str, value) -> list:
