@@ -1,4 +1,4 @@
-"""`sbdata study run SPEC` and `sbdata study report DIR`."""
+"""`sbdata study run SPEC`, `sbdata study plan SPEC`, `sbdata study report DIR` and `sbdata study residual MODEL`."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 from sbdata.argtypes import positive_int
 from sbdata.device import DEVICE_HELP, device_argument
-from sbdata.jsonfiles import directory_problem
+from sbdata.jsonfiles import directory_problem, write_json
 
 
 def add_parser(commands) -> None:
@@ -46,6 +46,28 @@ def add_parser(commands) -> None:
         metavar="NAME,...",
         help="run only the runs in these scenarios of the spec",
     )
+    plan = sub.add_parser("plan", help="check a spec and list its runs (ids, settings) without running anything")
+    plan.add_argument("spec", help="study spec, e.g. eval/residual.toml")
+    plan.add_argument("--json", action="store_true", help="the runs as JSON (RunSpec.to_dict) instead of a table")
+    res = sub.add_parser(
+        "residual",
+        help="a trained SAC model's evaluation day beside the floor's: setpoints, distance, saturation, swap costs",
+    )
+    res.add_argument("model", help="a run's final.d3, a run folder holding it, or a policy folder with a card.json")
+    res.add_argument("--scenario", help="the scenario (default: the one in the run's config.json or the card)")
+    res.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="KEY=JSON",
+        help="an env keyword over the model's own, e.g. reset='\"conditioned\"' or water_bounds_k='[310, 365]'; "
+        "repeatable",
+    )
+    res.add_argument("--samples", type=positive_int, default=32, help="stochastic samples a step (default 32)")
+    res.add_argument("--seed", type=int, default=0, help="the torch generator seed of the samples (default 0)")
+    res.add_argument("--out", metavar="JSON", help="write the whole diagnosis (per-step rows included) here")
+    res.add_argument("--markdown", metavar="MD", help="write the short table here too")
+    res.add_argument("--device", type=device_argument, default="cpu", help=DEVICE_HELP)
     rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
     rep.add_argument("results")
     rep.add_argument("--out", required=True, help="where leaderboard.json, leaderboard.md and figures/ go")
@@ -62,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
     from sbdata.study.report import report
     from sbdata.study.spec import StudySpecError, read_spec
 
+    if args.study_command == "plan":
+        return plan(args)
+    if args.study_command == "residual":
+        return residual(args)
     if args.study_command == "run":
         from sbdata.study.runner import run_study  # the trainers: only when a study runs
 
@@ -97,4 +123,45 @@ def run(args: argparse.Namespace) -> int:
     if summary["rejected"]:
         print("rejected records:\n  " + "\n  ".join(summary["rejected"]))
     print(f"{summary['records']} records, {summary['entries']} entries; figures in {Path(args.out) / 'figures'}")
+    return 0
+
+
+def plan(args: argparse.Namespace) -> int:
+    """`sbdata study plan SPEC`: the spec read and checked as `study run` reads it, and its runs listed."""
+    from sbdata.study.spec import read_spec
+
+    spec = read_spec(args.spec)
+    runs = spec.runs()
+    if args.json:
+        print(json.dumps([r.to_dict() for r in runs], indent=2))
+        return 0
+    print(f"study {spec.name}: {len(runs)} runs (spec sha256 {spec.sha256[:12]})")
+    for r in runs:
+        env, params = r.env_settings()
+        print(f"  {r.run_id}  {r.algorithm} {r.scenario} seed {r.seed} {json.dumps(params)} env {json.dumps(env)}")
+    return 0
+
+
+def residual(args: argparse.Namespace) -> int:
+    """`sbdata study residual MODEL`: `sbdata.study.residual_day.diagnose`, its table printed."""
+    from sbdata.device import resolve_device
+    from sbdata.study.residual import markdown
+    from sbdata.study.residual_day import ResidualError, diagnose
+
+    env = {}
+    for item in args.env:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ResidualError(f"--env {item!r}: give KEY=JSON")
+        try:
+            env[key] = json.loads(value)
+        except ValueError as exc:
+            raise ResidualError(f"--env {item!r}: the value is not JSON ({exc})") from None
+    report = diagnose(args.model, args.scenario, env, args.samples, args.seed, resolve_device(args.device))
+    table = markdown(report)
+    if args.out:
+        write_json(Path(args.out), report)
+    if args.markdown:
+        Path(args.markdown).write_text(table)
+    print(table)
     return 0
