@@ -77,18 +77,25 @@ def test_summary_and_table_of_a_hand_made_day():
         residual.summarise(a, floor[:1], None, np.array([0, 1]), *BOUNDS, costs)
 
 
-def test_a_stub_policy_one_dimension_off_the_floor():
+@pytest.mark.parametrize(
+    "scenario, floor_policy, water",
+    [
+        ("sb1-summer", "floor", 1.0),  # the sbsim profile: its searched floor is the corner 355 K, 285 K: (+1, -1)
+        ("sb1-realistic-winter", "min-action", -1.0),  # the realistic profile: no floor searched, min-action (-1, -1)
+    ],
+)
+def test_a_stub_policy_one_dimension_off_the_floor(scenario, floor_policy, water):
     """The floor's water and the top of the air range: all of the gap is the air's, the swapped days are the
     floor's and the policy's own to the bit, the distance is the air range (15 K)."""
     from sbdata.provenance import eval_config
     from sbdata.study.residual_day import diagnose_day
 
-    config = eval_config("sb1-summer", {})  # its searched floor is the corner 355 K water, 285 K air: (+1, -1)
-    act = lambda obs: np.tile([1.0, 1.0], (len(obs), 1))  # noqa: E731
+    config = eval_config(scenario, {})
+    act = lambda obs: np.tile([water, 1.0], (len(obs), 1))  # noqa: E731
     sample = lambda obs: np.stack([np.where(np.arange(len(obs)) % 2 == 0, 1.0, 0.0), np.zeros(len(obs))], 1)  # noqa: E731
     out = diagnose_day(config, act, sample, samples=4)
     s = out["summary"]
-    assert out["floor_policy"] == "floor" and s["steps"] == 288 and len(out["per_step"]) == 288
+    assert out["floor_policy"] == floor_policy and s["steps"] == 288 and len(out["per_step"]) == 288
     assert s["deterministic_saturation"]["at_bound"] == [1.0, 1.0]
     assert s["deterministic_saturation"]["at_floor_bound"] == [1.0, 0.0]
     assert s["sampled_saturation"]["at_bound"] == [0.5, 0.0]
@@ -98,7 +105,7 @@ def test_a_stub_policy_one_dimension_off_the_floor():
     assert days["policy_water_floor_air"] == days["floor"]
     assert days["floor_water_policy_air"] == days["policy"]
     assert sw["water_usd"] == 0.0 and sw["air_usd"] == sw["gap_usd"] and sw["interaction_usd"] == 0.0
-    assert out["per_step"][0]["setpoints_k"] == [355.0, 300.0]
+    assert out["per_step"][0]["setpoints_k"] == [355.0 if water > 0 else 310.0, 300.0]
 
 
 def _pinned_sac(path: Path, mu: tuple[float, float], logstd: float) -> Path:
