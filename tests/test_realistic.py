@@ -80,11 +80,16 @@ def test_a_step_of_the_realistic_building_conserves_energy_and_pays_for_its_heat
         heating, air * AIR_HEAT_CAPACITY * (out["zone_discharge_air_temp"] - out["t_supply_air_solve"][:, None]), 0.0
     )
     water = (out["reheat_valve"] * terminals.water_flow).sum(axis=1)
-    # heating, a box gives the heat that brings its air to the comfort window's middle, at most what it can
+    # heating, a box's PI loop asks for the heat that brings its air to the comfort window's middle (its first
+    # step: the integral is the error itself) and gives at most that; its integral holds where it gave less
     mid = 0.5 * sum(building.schedule.comfort_window_k)
-    asked = terminals.air_capacity_j_k / 300.0 * (mid - out["zone_temp_pre"])
+    error = mid - out["zone_temp_pre"]
+    plant = building.plant
+    asked = plant.vav_gain * terminals.air_capacity_j_k / 300.0 * error * (1.0 + 1.0 / plant.vav_integral_steps)
     assert np.all(out["q_zone_w"][heating] <= asked[heating] + 1e-6)
-    assert np.any(np.isclose(out["q_zone_w"][heating], asked[heating]))
+    met = heating & np.isclose(out["q_zone_w"], asked)
+    assert met.any() and np.allclose(state.vav_integral[met], error[met])
+    assert np.all(state.vav_integral[heating & ~met] == 0.0) and np.all(state.vav_integral >= -1e-12)
     assert np.allclose(water * WATER_HEAT_CAPACITY * (out["water_setpoint_k"] - out["boiler_return_water_temp"]),
                        coil.sum(axis=1))  # fmt: skip
     # the boiler also keeps its tank: its loss to outside and the heat the tank water gains (< 0 while it cools)

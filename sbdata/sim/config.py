@@ -99,7 +99,9 @@ class PlantConfig:
     recirculation: float = 0.8  # recirculated share of the supply air at minimum outdoor air
     economizer: bool = True  # more outdoor air when it cools the supply air for free
     min_flow_fraction: float = 0.25  # a VAV's damper when it neither heats nor cools
-    vav_gain: float = 1.0  # a VAV box's proportional loop: heat asked = gain x air capacity / dt x (target - zone)
+    vav_gain: float = 1.0  # a VAV box's PI loop: heat asked = gain x air capacity / dt x (e + sum of e / steps)
+    vav_integral_steps: float = 4.0  # its integral time, in 300 s steps
+    vav_band_margin_k: float = 1.0  # in the deadband a box's loops act within this of the window's edges
     coil_effectiveness: float = 0.7  # a water coil's Q = eps * min(C_air, C_water) * (T_water - T_air)
     boiler_efficiency: float = 0.81  # gas in = heat to the water / efficiency
     cooling_cop: float = 3.4  # cooling coil electricity = heat removed / COP
@@ -123,6 +125,10 @@ class PlantConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.vav_gain, int | float) and 0.0 < self.vav_gain <= 4.0):
             raise ValueError(f"vav_gain must be in (0, 4], got {self.vav_gain!r}")
+        if not (isinstance(self.vav_integral_steps, int | float) and self.vav_integral_steps >= 1.0):
+            raise ValueError(f"vav_integral_steps must be a number >= 1, got {self.vav_integral_steps!r}")
+        if not (isinstance(self.vav_band_margin_k, int | float) and 0.0 <= self.vav_band_margin_k <= 1.5):
+            raise ValueError(f"vav_band_margin_k must be in [0, 1.5] K, got {self.vav_band_margin_k!r}")
         for name in ("recirculation", "min_flow_fraction", "coil_effectiveness", "boiler_efficiency"):
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 < value <= 1) and not (name == "recirculation" and value == 0):

@@ -35,7 +35,7 @@ from sbdata.sim.hvac.step_kernels import (
     reward_into,
     step_constants,
 )
-from sbdata.sim.inputs.clock import iso_utc
+from sbdata.sim.inputs.clock import iso_utc, parse_time
 from sbdata.sim.inputs.exogenous import Exogenous, exogenous
 from sbdata.sim.inputs.solar import SolarConfig, facade_windows, solar_gains_w
 from sbdata.sim.inputs.weather import Weather
@@ -49,8 +49,12 @@ from sbdata.sim.thermal.zone_model import ZoneModel, ZoneParams
 
 ThermalModel = GridModel | ZoneModel
 
-# The sized plant's cooling design sun: every 15 minutes of a clear 21 July (local day, US/Pacific), UTC seconds.
-DESIGN_SUMMER_DAY_UTC = 1689922800.0 + 900.0 * np.arange(96)
+# The sized plant's cooling design sun: every 15 minutes of the 21st of each month of 2023 under a clear sky (local
+# days, US/Pacific), UTC seconds. A south façade's peak is a winter one (1.8x July's on 12 January here): ASHRAE's
+# cooling loads take each exposure's peak over the months.
+DESIGN_SUN_DAYS_UTC = np.concatenate(
+    [parse_time(f"2023-{m:02d}-21T00:00", "US/Pacific") + 900.0 * np.arange(96) for m in range(1, 13)]
+)
 
 # Native setpoints the devices accept (K): liquid water for the boiler, plausible air for the AHU.
 WATER_SETPOINT_LIMITS_K = (273.15, 373.15)
@@ -160,7 +164,7 @@ def make_building(
         sun = None
         if physics.solar_gains:
             windows = facade_windows(fp, config.floor_height_m, solar.window_to_wall_ratio)
-            sun = solar_gains_w(DESIGN_SUMMER_DAY_UTC, windows, solar).max(axis=0)
+            sun = solar_gains_w(DESIGN_SUN_DAYS_UTC, windows, solar).max(axis=0)
         terminals = size_terminals(grid, fp, plant, schedule.comfort_window_k, peak_gains, sun)
     return Building(
         floorplan=fp,
@@ -198,6 +202,7 @@ class SimState:
     exo: Exogenous  # the episode's time, weather, tariffs and occupants
     shuffle_rngs: list[np.random.Generator]  # the grid's within-room shuffle, one per building (zone: none)
     mass: np.ndarray | None = None  # (B, N) interior-mass nodes of the direct solve (Physics.interior_mass), K
+    vav_integral: np.ndarray | None = None  # (B, Z) the sized VAV boxes' PI integrals (Physics.plant "sized"), K·steps
 
     @property
     def batch(self) -> int:
@@ -265,6 +270,7 @@ def reset(
         exo=exo,
         shuffle_rngs=[np.random.default_rng(s) for s in seeds] if building.fidelity == "grid" else [],
         mass=building.thermal.initial_mass(temp),
+        vav_integral=None if building.terminals is None else np.zeros((batch, z)),
     )
 
 
@@ -340,7 +346,12 @@ def step(building: Building, state: SimState, water_k, air_k, clip_water: bool =
         setup = hvac_setup(batch)(*setup_in, c)
     else:
         setup = sized_setup(batch)(
-            *setup_in, terminals.air_flow, terminals.water_flow, terminals.air_capacity_j_k, building.plant_constants
+            *setup_in,
+            terminals.air_flow,
+            terminals.water_flow,
+            terminals.air_capacity_j_k,
+            state.vav_integral,
+            building.plant_constants,
         )
     mode, damper, valve, discharge, q_zone, t_mix0, t_sa0, flow, water_flow, return_k, requests = setup
     state.mode, state.comfort_before, state.zone_sensor = mode, comfort0, zone_pre

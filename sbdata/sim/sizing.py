@@ -5,7 +5,8 @@ Each zone's design loads come from the building itself: the steady state of its 
 setpoint and the outdoor air at the design temperature. The heating load is the heat the zone's air needs then,
 times `heating_sizing_factor`; the cooling load is the heat that enters it through the envelope plus its internal
 gains at their peak (lighting and plug loads at their schedules' highest hour, every person in) and the sun through
-its windows at its peak on a clear 21 July, times `cooling_sizing_factor`. A box's design air flow is the larger of
+its windows at its peak over the 21st of each month under a clear sky, times `cooling_sizing_factor`. A box's
+design air flow is the larger of
 what carries the cooling load at the design supply air and what carries the heating load at the design discharge
 air, and at least what brings the zone its outdoor air; its coil's water flow carries the heating design at the
 design water drop.

@@ -79,7 +79,9 @@ AIR_DENSITY = 1.2  # kg/m3, the supply air whose volume the fan moves
     HEAT_PUMP,
     HEAT_PUMP_COP,
     HEAT_PUMP_CAPACITY_W,
-) = range(23)
+    VAV_INTEGRAL_STEPS,
+    VAV_BAND_MARGIN_K,
+) = range(25)
 
 # Upstream sbsim's air-source heat pump (google/sbsim smart_control/simulator/air_source_heat_pump.py).
 HEAT_PUMP_RATED_K = 280.15  # its nominal COP is rated at 7 C outdoors
@@ -113,6 +115,8 @@ def plant_constants(plant: PlantConfig, hvac: HvacConfig, design_flow_kg_s: floa
             float(plant.heat_source == "heat_pump"),
             plant.heat_pump_cop,
             plant.heat_pump_capacity_w,
+            plant.vav_integral_steps,
+            plant.vav_band_margin_k,
         ]
     )
 
@@ -151,15 +155,33 @@ def discharge_limit(flow: float, design_water: float, supply_k: float, water_k: 
 
 @inline_kernel
 def vav_box(
-    mode: int, idle: float, zone_k: float, target_k: float, capacity: float, design_air: float,
-    design_water: float, supply_k: float, water_k: float, p: np.ndarray,
+    mode: int, integral: float, idle: float, zone_k: float, heating_sp: float, cooling_sp: float,
+    capacity: float, design_air: float, design_water: float, supply_k: float, water_k: float, p: np.ndarray,
 ) -> tuple:  # fmt: skip
-    """One VAV box: (damper, valve, discharge K, heat into the zone W, coil heat W). It asks for the heat that
-    brings its zone's air (capacity J/K) to `target_k` within the step (heating or cooling mode), else gives
-    `idle` of its design flow at the supply air."""
+    """One VAV box: (damper, valve, discharge K, heat into the zone W, coil heat W, new integral K·steps).
+
+    Its thermostat heating or cooling, its PI loop aims at the window's middle; in the window's deadband (`idle` >
+    0: the comfort hours) its cooling loop aims at `vav_band_margin_k` below the cooling edge once the zone is above
+    that, its heating loop as far above the heating edge (a box's zone setpoints sit inside the thermostat's). The
+    loop asks for `vav_gain` x the air's heat capacity (J/K) over the step times (e + integral /
+    `vav_integral_steps`), e = target - zone; the integral sums e while the box is not at a limit (no wind-up), never
+    asks for the other loop's side (a cooling loop's integral stays <= 0, a heating loop's >= 0) and is 0 when no
+    loop acts. Otherwise the box gives `idle` of its design flow at the supply air."""
     m_min = max(p[MIN_FLOW_FRACTION], 1e-3) * design_air
-    need = p[VAV_GAIN] * capacity / p[DT_S] * (target_k - zone_k)
-    if mode == devices.HEAT and need > 0.0:
+    target = 0.5 * (heating_sp + cooling_sp)
+    calling = (mode == devices.HEAT) | (mode == devices.COOL)
+    heating, cooling = mode == devices.HEAT, mode == devices.COOL
+    if not calling and idle > 0.0:
+        if zone_k > cooling_sp - p[VAV_BAND_MARGIN_K]:
+            cooling, target = True, cooling_sp - p[VAV_BAND_MARGIN_K]
+        elif zone_k < heating_sp + p[VAV_BAND_MARGIN_K]:
+            heating, target = True, heating_sp + p[VAV_BAND_MARGIN_K]
+    error = target - zone_k
+    kept = max(integral, 0.0) if heating else (min(integral, 0.0) if cooling else 0.0)  # the loop's own side
+    summed = kept + error
+    summed = max(summed, 0.0) if heating else (min(summed, 0.0) if cooling else 0.0)
+    need = p[VAV_GAIN] * capacity / p[DT_S] * (error + summed / p[VAV_INTEGRAL_STEPS])
+    if heating and need > 0.0:
         low = m_min * AIR_HEAT_CAPACITY * (discharge_limit(m_min, design_water, supply_k, water_k, p) - zone_k)
         m = m_min
         if need > low:  # the minimum flow at its warmest discharge is not enough: more air (dual maximum)
@@ -175,14 +197,20 @@ def vav_box(
         q_coil = m * AIR_HEAT_CAPACITY * (t_d - supply_k)
         span = p[COIL_EFFECTIVENESS] * max(water_k - supply_k, 1e-9) * design_water * WATER_HEAT_CAPACITY
         valve = min(q_coil / span, 1.0) if span > 0.0 else 0.0
-        return m / design_air, valve, t_d, m * AIR_HEAT_CAPACITY * (t_d - zone_k), q_coil
+        q = m * AIR_HEAT_CAPACITY * (t_d - zone_k)
+        if q < need - 1e-6 * need:  # at a limit: hold the integral
+            summed = kept
+        return m / design_air, valve, t_d, q, q_coil, summed
     d = idle
-    if mode == devices.HEAT or mode == devices.COOL:  # calling, at least the minimum flow
+    if calling or cooling:  # at least the minimum flow
         d = m_min / design_air
-        if mode == devices.COOL and need < 0.0 and supply_k < zone_k:
+        if cooling and need < 0.0 and supply_k < zone_k:
             d = min(max(need / (AIR_HEAT_CAPACITY * (supply_k - zone_k)), m_min), design_air) / design_air
     m = d * design_air
-    return d, 0.0, supply_k, m * AIR_HEAT_CAPACITY * (supply_k - zone_k), 0.0
+    q = m * AIR_HEAT_CAPACITY * (supply_k - zone_k)
+    if abs(q - need) > 1e-6 * abs(need) + 1e-9:  # at a limit (or no loop): hold the integral
+        summed = kept
+    return d, 0.0, supply_k, q, 0.0, summed
 
 
 @inline_kernel
@@ -203,10 +231,11 @@ def heat_pump_power(heat_w: float, outside_k: float, nominal_cop: float, capacit
 @batch_kernel
 def sized_setup(
     mode, zone_temp, heating_sp, cooling_sp, comfort_now, comfort_before, t_rec, t_inf, water_k, air_k, zone_air,
-    zone_water, zone_capacity, p,
+    zone_water, zone_capacity, integral, p,
 ):  # fmt: skip
     """Thermostats, VAVs and air handler at t_k from the pre-solve zone means (B, Z) (K), with each zone's design
-    air and water flows `zone_air`, `zone_water` (Z,) kg/s and its air's heat capacity `zone_capacity` (Z,) J/K.
+    air and water flows `zone_air`, `zone_water` (Z,) kg/s, its air's heat capacity `zone_capacity` (Z,) J/K and
+    the boxes' PI integrals `integral` (B, Z) K·steps, which it updates in place.
     Returns what `step_kernels.hvac_setup` does: (mode, damper, valve, discharge K, zone heat W) of shape (B, Z)
     and (mixed air K, supply air K, air flow kg/s, water flow kg/s, return water K, heating requests) of shape
     (B,)."""
@@ -228,14 +257,14 @@ def sized_setup(
         coil_terms = np.empty(nz)
         t_mix[b] = mixed_air(t_rec[b], t_inf[b], air_k[b], p)
         t_sa[b] = air_k[b]
-        mid = 0.5 * (heating_sp[b] + cooling_sp[b])
         for z in range(nz):
             t = zone_temp[b, z]
             m = devices.thermostat_mode(mode[b, z], t, heating_sp[b], cooling_sp[b], comfort_now[b], comfort_before[b])
             idle = p[MIN_FLOW_FRACTION] if comfort_now[b] else 0.0  # out of the comfort window: off unless called
-            d, v, t_d, q, q_coil = vav_box(
-                m, idle, t, mid, zone_capacity[z], zone_air[z], zone_water[z], t_sa[b], water_k[b], p
-            )
+            d, v, t_d, q, q_coil, integral[b, z] = vav_box(
+                m, integral[b, z], idle, t, heating_sp[b], cooling_sp[b], zone_capacity[z], zone_air[z],
+                zone_water[z], t_sa[b], water_k[b], p,
+            )  # fmt: skip
             new_mode[b, z], damper[b, z], valve[b, z], discharge[b, z], heat[b, z] = m, d, v, t_d, q
             air_terms[z], water_terms[z], coil_terms[z] = d * zone_air[z], v * zone_water[z], q_coil
         flow[b] = pairwise_sum(air_terms, 0, nz)
