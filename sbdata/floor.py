@@ -69,6 +69,9 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
         rows.append(row)
     if config.fidelity == "zone" if scan is None else scan:
         rows.append(best_constant(config, date))
+        if scenario.comfort_limit_pct is not None:  # and the cheapest that keeps the scenario's comfort limit
+            within = best_constant(config, date, scenario.comfort_limit_pct)
+            rows += [] if within is None else [within]
     floors = load_floors(config)
     if floors is not None and "dates" in floors:  # per date: the constrained floor of `date`, if searched
         floors = floors["dates"].get(date)
@@ -135,16 +138,23 @@ FLOOR_TOLERANCE_USD = 0.01  # a row this much below the floor, comfort held, mea
 
 SCAN_WATER_K = np.arange(310.0, 355.1, 5.0)
 SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
+COMFORT_SCAN_AIR_K = np.arange(285.0, 300.1, 1.0)  # the comfort-limited scan: the supply air by the kelvin
 
 
-def _scan(config: EnvConfig, date: str | None = None):
+def _scan(config: EnvConfig, date: str | None = None, comfort_limit_pct: float | None = None):
+    """The scan's setpoints, days and the index of the cheapest (with comfort violations <= `comfort_limit_pct`
+    when given; None where none keeps it)."""
     sc = config.resolve()
-    water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, SCAN_AIR_K, indexing="ij"))
+    air_k = SCAN_AIR_K if comfort_limit_pct is None else COMFORT_SCAN_AIR_K
+    water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, air_k, indexing="ij"))
     bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
     actions = bounds.to_action(water, air)
     dates = None if date is None else [date] * len(water)
     days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water), dates)
-    return water, air, days, int(np.argmin([d.total_cost_usd for d in days]))
+    cost = np.array([d.total_cost_usd for d in days])
+    if comfort_limit_pct is not None:
+        cost[[d.comfort_violation_pct > comfort_limit_pct + 1e-9 for d in days]] = np.inf
+    return water, air, days, None if np.isinf(cost.min()) else int(np.argmin(cost))
 
 
 def best_constant_setpoints(config: EnvConfig, date: str | None = None) -> tuple[float, float]:
@@ -153,13 +163,17 @@ def best_constant_setpoints(config: EnvConfig, date: str | None = None) -> tuple
     return float(water[best]), float(air[best])
 
 
-def best_constant(config: EnvConfig, date: str | None = None) -> dict:
-    """The cheapest constant setpoints of the scan, all days run side by side in one vector env."""
+def best_constant(config: EnvConfig, date: str | None = None, comfort_limit_pct: float | None = None) -> dict | None:
+    """The cheapest constant setpoints of the scan (with comfort violations <= `comfort_limit_pct` when given: row
+    "best-constant-comfort"; None where no constant keeps it), all days run side by side in one vector env."""
     sc = config.resolve()
-    water, air, days, best = _scan(config, date)
+    water, air, days, best = _scan(config, date, comfort_limit_pct)
+    if best is None:
+        return None
+    limit = "" if comfort_limit_pct is None else f", comfort <= {comfort_limit_pct:g}%"
     return {
-        "row": "best-constant",
-        "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)})",
+        "row": "best-constant" if comfort_limit_pct is None else "best-constant-comfort",
+        "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)}{limit})",
         "water_bounds_k": list(sc.water_bounds_k),
         **days[best].to_dict(),
     }

@@ -162,12 +162,29 @@ def test_zone_modes_reach_the_env_and_the_hints():
 
 
 TINY_KW = {"plan_scale": 0.15, "calibrated": False}
+REALISTIC_CLIMATES = ("winter", "summer")  # the realistic one-day scenarios whose floors ship
+
+
+@pytest.mark.parametrize("climate", REALISTIC_CLIMATES)
+def test_the_realistic_floors_hold_comfort_at_grid_fidelity(climate, private_cache):
+    """The realistic building can hold comfort: its shipped constrained floor keeps the scenario's limit (95% of
+    occupied zone-steps in the band) at zone fidelity and when confirmed on the grid, and says so."""
+    from sbdata.env import EnvConfig
+
+    config = EnvConfig(scenario=f"sb1-realistic-{climate}")
+    found = config.searched_floors()["constrained"]
+    assert found["comfort_limit_pct"] == config.resolve().comfort_limit_pct == 5.0 and found["feasible"]
+    assert found["day"]["comfort_violation_pct"] <= 5.0
+    assert found["grid"]["searched"]["comfort_violation_pct"] <= 5.0
+    within = [d["total_cost_usd"] for d in found["start_points"].values() if d["comfort_violation_pct"] <= 5.0]
+    assert within and found["day"]["total_cost_usd"] <= min(within)  # no start point that keeps the limit is cheaper
 
 
 @pytest.mark.parametrize(
     ("name", "zone_modes"),
     [(f"sb1-{climate}{kind}", None) for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
-    + [(f"sb1-{climate}{kind}", 0) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")],
+    + [(f"sb1-{climate}{kind}", 0) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")]
+    + [(f"sb1-realistic-{climate}", None) for climate in REALISTIC_CLIMATES],
 )
 def test_shipped_scenarios_find_their_searched_floors(name, zone_modes, private_cache, monkeypatch):
     """The package's floors are found by the digest of the scenario as it is now: a setting added to
