@@ -162,7 +162,7 @@ def test_zone_modes_reach_the_env_and_the_hints():
 
 
 TINY_KW = {"plan_scale": 0.15, "calibrated": False}
-REALISTIC_CLIMATES = ("winter", "summer")  # the realistic one-day scenarios whose floors ship
+REALISTIC_CLIMATES = ("winter", "summer", "shoulder")  # the realistic one-day scenarios whose floors ship
 
 
 @pytest.mark.parametrize("climate", REALISTIC_CLIMATES)
