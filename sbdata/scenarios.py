@@ -106,6 +106,8 @@ SCENARIOS.update(_family("shoulder", (281.15, 289.15), "2023-04-03", 3, "spring"
 # The realistic building's reward cap: the most it draws under a constant action is 49.5 kW (sb1-realistic-summer,
 # 292.5 K supply air, its fans at full flow beside the cooling coil; docs/calibration.md)
 REALISTIC_REWARD_CAP_W = 60_000.0
+# and of the days and week scenarios, whose day-to-day weather has hotter days: 86.3 kW (sb1-realistic-summer-week)
+REALISTIC_DAYS_REWARD_CAP_W = 90_000.0
 REALISTIC_COMFORT_LIMIT_PCT = 5.0  # the realistic building can hold comfort: its floor keeps >= 95% inside the band
 
 
@@ -119,11 +121,15 @@ def _realistic(base: Scenario) -> Scenario:
     )
     return base.replace(
         name=name, description=words, physics="realistic", zone_network=network, zone_modes=0,
-        reward_max_electricity_w=REALISTIC_REWARD_CAP_W, comfort_limit_pct=REALISTIC_COMFORT_LIMIT_PCT,
+        reward_max_electricity_w=REALISTIC_REWARD_CAP_W if base.run_start is None else REALISTIC_DAYS_REWARD_CAP_W,
+        comfort_limit_pct=REALISTIC_COMFORT_LIMIT_PCT,
     )  # fmt: skip
 
 
-REALISTIC_BASES = ("sb1-winter", "sb1-summer", "sb1-shoulder")  # the sbsim scenarios with a realistic twin
+REALISTIC_BASES = (  # the sbsim scenarios with a realistic twin
+    *("sb1-winter", "sb1-summer", "sb1-shoulder"),
+    *(f"sb1-{climate}-{kind}" for climate in ("winter", "summer") for kind in ("days", "week")),
+)
 SCENARIOS.update({s.name: s for s in map(_realistic, [SCENARIOS[n] for n in REALISTIC_BASES])})
 RESET_KINDS = ("operational", "conditioned")
 # Scenario settings newer than the published records, each with the value that runs what ran before it
