@@ -78,19 +78,20 @@ def test_summary_and_table_of_a_hand_made_day():
 
 
 @pytest.mark.parametrize(
-    "scenario, floor_policy, water",
+    "scenario, env, floor_policy, water",
     [
-        ("sb1-summer", "floor", 1.0),  # the sbsim profile: its searched floor is the corner 355 K, 285 K: (+1, -1)
-        ("sb1-realistic-winter", "min-action", -1.0),  # the realistic profile: no floor searched, min-action (-1, -1)
+        ("sb1-summer", {}, "floor", 1.0),  # the sbsim profile: its searched floor is the corner 355 K, 285 K: (+1, -1)
+        # the realistic profile in a box whose floor was not searched (its searched one is hourly): min-action (-1, -1)
+        ("sb1-realistic-winter", {"water_bounds_k": (310.0, 354.0)}, "min-action", -1.0),
     ],
 )
-def test_a_stub_policy_one_dimension_off_the_floor(scenario, floor_policy, water):
+def test_a_stub_policy_one_dimension_off_the_floor(scenario, env, floor_policy, water):
     """The floor's water and the top of the air range: all of the gap is the air's, the swapped days are the
     floor's and the policy's own to the bit, the distance is the air range (15 K)."""
     from sbdata.provenance import eval_config
     from sbdata.study.residual_day import diagnose_day
 
-    config = eval_config(scenario, {})
+    config = eval_config(scenario, env)
     act = lambda obs: np.tile([water, 1.0], (len(obs), 1))  # noqa: E731
     sample = lambda obs: np.stack([np.where(np.arange(len(obs)) % 2 == 0, 1.0, 0.0), np.zeros(len(obs))], 1)  # noqa: E731
     out = diagnose_day(config, act, sample, samples=4)
