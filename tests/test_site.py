@@ -138,11 +138,12 @@ def test_the_build_is_quick_complete_and_imports_no_trainer(built):
     assert summary["process_s"] < 60, summary
     assert not [m for m in summary["modules"] if m.startswith("sbdata.train")]  # the site imports no trainer
     studies = len(list(EVAL.glob("*/leaderboard.json")))  # every committed leaderboard (5 with eval/summer-short)
-    from sbdata.datasets import catalogue
     from sbdata.scenarios import SCENARIOS
+    from sbdata.shipped import shipped
 
+    recipes = len(list(shipped("datasets").glob("*/*.toml")))  # the shipped catalogue, wherever a test points it
     counts = (summary["studies"], summary["datasets"], summary["scenarios"])
-    assert studies >= 5 and counts == (studies, len(catalogue()), len(SCENARIOS))  # every one has its page
+    assert studies >= 5 and counts == (studies, recipes, len(SCENARIOS))  # every one has its page
     assert summary["datasets_plotted"] == 1  # the stand-in: the only dataset installed in the build's Minari root
 
 
