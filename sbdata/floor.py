@@ -25,7 +25,7 @@ from sbdata.env import EnvConfig
 from sbdata.floor_store import load_floors
 from sbdata.policies import Bounds, make_policy
 from sbdata.policies.hourly import hourly_policy
-from sbdata.rollout import run_episodes
+from sbdata.rollout import DayTotals, run_episodes
 from sbdata.sim.errors import WaterBelowOutsideError
 from sbdata.sim.inputs.clock import utc_offset_hours
 
@@ -68,10 +68,7 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
             row["error"] = str(exc)
         rows.append(row)
     if config.fidelity == "zone" if scan is None else scan:
-        rows.append(best_constant(config, date))
-        if scenario.comfort_limit_pct is not None:  # and the cheapest that keeps the scenario's comfort limit
-            within = best_constant(config, date, scenario.comfort_limit_pct)
-            rows += [] if within is None else [within]
+        rows += best_constants(config, date)
     floors = load_floors(config)
     if floors is not None and "dates" in floors:  # per date: the constrained floor of `date`, if searched
         floors = floors["dates"].get(date)
@@ -141,42 +138,48 @@ SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
 COMFORT_SCAN_AIR_K = np.arange(285.0, 300.1, 1.0)  # the comfort-limited scan: the supply air by the kelvin
 
 
-def _scan(config: EnvConfig, date: str | None = None, comfort_limit_pct: float | None = None):
-    """The scan's setpoints, days and the index of the cheapest (with comfort violations <= `comfort_limit_pct`
-    when given; None where none keeps it)."""
+def _scan(config: EnvConfig, date: str | None = None, air_k: np.ndarray = SCAN_AIR_K):
+    """The scan's (water, air) setpoints (K) and their days, all run side by side in one vector env."""
     sc = config.resolve()
-    air_k = SCAN_AIR_K if comfort_limit_pct is None else COMFORT_SCAN_AIR_K
     water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, air_k, indexing="ij"))
-    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
-    actions = bounds.to_action(water, air)
+    actions = Bounds(sc.water_bounds_k, sc.air_bounds_k).to_action(water, air)
     dates = None if date is None else [date] * len(water)
-    days = run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water), dates)
-    cost = np.array([d.total_cost_usd for d in days])
-    if comfort_limit_pct is not None:
-        cost[[d.comfort_violation_pct > comfort_limit_pct + 1e-9 for d in days]] = np.inf
-    return water, air, days, None if np.isinf(cost.min()) else int(np.argmin(cost))
+    return water, air, run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water), dates)
+
+
+def _cheapest(days: list[DayTotals], keep: np.ndarray) -> int | None:
+    """The index of the cheapest day among those `keep` marks (None where it marks none)."""
+    cost = np.where(keep, [d.total_cost_usd for d in days], np.inf)
+    return None if np.isinf(cost.min()) else int(np.argmin(cost))
 
 
 def best_constant_setpoints(config: EnvConfig, date: str | None = None) -> tuple[float, float]:
     """The (water, air) setpoints (K) of the cheapest constant policy of the scan (on `date`)."""
-    water, air, _, best = _scan(config, date)
+    water, air, days = _scan(config, date)
+    best = _cheapest(days, np.ones(len(days), bool))
     return float(water[best]), float(air[best])
 
 
-def best_constant(config: EnvConfig, date: str | None = None, comfort_limit_pct: float | None = None) -> dict | None:
-    """The cheapest constant setpoints of the scan (with comfort violations <= `comfort_limit_pct` when given: row
-    "best-constant-comfort"; None where no constant keeps it), all days run side by side in one vector env."""
+def best_constants(config: EnvConfig, date: str | None = None) -> list[dict]:
+    """The cheapest constant setpoints of the scan (row "best-constant") and, where the scenario has a comfort
+    limit, the cheapest that keeps it on a scan of the supply air by the kelvin (row "best-constant-comfort",
+    left out where no constant keeps it); one scan serves both, the coarse row reading its coarse points."""
     sc = config.resolve()
-    water, air, days, best = _scan(config, date, comfort_limit_pct)
-    if best is None:
-        return None
-    limit = "" if comfort_limit_pct is None else f", comfort <= {comfort_limit_pct:g}%"
-    return {
-        "row": "best-constant" if comfort_limit_pct is None else "best-constant-comfort",
-        "policy": f"constant {water[best]:g} K water, {air[best]:g} K air (best of {len(water)}{limit})",
-        "water_bounds_k": list(sc.water_bounds_k),
-        **days[best].to_dict(),
-    }
+    limit = sc.comfort_limit_pct
+    water, air, days = _scan(config, date, SCAN_AIR_K if limit is None else COMFORT_SCAN_AIR_K)
+    coarse = np.isin(air, SCAN_AIR_K)
+    picks = [("best-constant", coarse, f"best of {coarse.sum()}")]
+    if limit is not None:
+        within = np.array([d.comfort_violation_pct <= limit + 1e-9 for d in days])
+        picks.append(("best-constant-comfort", within, f"best of {len(days)}, comfort <= {limit:g}%"))
+    rows = []
+    for row, keep, note in picks:
+        best = _cheapest(days, keep)
+        if best is not None:
+            policy = f"constant {water[best]:g} K water, {air[best]:g} K air ({note})"
+            bounds = list(sc.water_bounds_k)
+            rows.append({"row": row, "policy": policy, "water_bounds_k": bounds, **days[best].to_dict()})
+    return rows
 
 
 def format_floor(result: dict) -> str:

@@ -7,7 +7,7 @@ fidelity, a whole population per generation in one vector env. Two floors:
 - constrained: the cost, with comfort violations (% of occupied zone-steps) no worse than the scenario's
   `comfort_limit_pct` (the realistic scenarios': 5%), else the schedule's on the same day; a candidate above
   that limit pays `PENALTY_USD_PER_PCT` per point.
-min-action, the schedule and the best constant setpoints of `sbdata.floor.best_constant` are injected
+min-action, the schedule and the best constant setpoints of `sbdata.floor.best_constant_setpoints` are injected
 into the first generation, so the search returns nothing worse than them: where min-action is the
 floor, the search finds it. The winners are then confirmed at grid fidelity (`confirm_on_grid`).
 """
