@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -78,27 +79,34 @@ def load_checkpoint(name: str | Path = DEFAULT_SAC, device: str = "cpu"):
     return import_d3rlpy().load_learnable(str(checkpoint), device=device)
 
 
+def seeded_sampler(algo, seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """obs (N, F) -> one sample of `algo`'s stochastic policy per row, from a torch generator seeded by `seed`
+    that carries on from call to call (the global torch state is restored after each call)."""
+    import torch
+
+    state = torch.Generator().manual_seed(seed).get_state()
+
+    def sample(obs: np.ndarray) -> np.ndarray:
+        nonlocal state
+        saved = torch.get_rng_state()
+        torch.set_rng_state(state)
+        try:
+            out = np.asarray(algo.sample_action(np.asarray(obs, np.float32)), np.float64)
+            state = torch.get_rng_state()
+        finally:
+            torch.set_rng_state(saved)
+        return out
+
+    return sample
+
+
 def sac_policy(name: str = DEFAULT_SAC, stochastic: bool = False, seed: int = 0) -> Policy:
     """SAC's deterministic action (the tanh of its mean), or a sample from its policy (seeded)."""
     algo = load_checkpoint(name)
     if not stochastic:
         return lambda obs, t_utc: np.asarray(algo.predict(np.asarray(obs, np.float32)), np.float64)
-    import torch
-
-    generator_state = torch.Generator().manual_seed(seed).get_state()
-
-    def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
-        nonlocal generator_state
-        saved = torch.get_rng_state()
-        torch.set_rng_state(generator_state)
-        try:
-            a = np.asarray(algo.sample_action(np.asarray(obs, np.float32)), np.float64)
-            generator_state = torch.get_rng_state()
-        finally:
-            torch.set_rng_state(saved)
-        return a
-
-    return policy
+    sample = seeded_sampler(algo, seed)
+    return lambda obs, t_utc: sample(obs)
 
 
 def publish(run_dir: str | Path, name: str) -> Path:

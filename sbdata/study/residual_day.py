@@ -57,27 +57,6 @@ def load_model(path: str | Path, device: str = "cpu"):
     return import_d3rlpy().load_learnable(str(checkpoint), device=device)
 
 
-def sampler(algo, seed: int):
-    """obs (N, F) -> one sample of the stochastic policy per row, from a torch generator seeded by `seed` (the
-    global torch state is restored after each call)."""
-    import torch
-
-    state = torch.Generator().manual_seed(seed).get_state()
-
-    def sample(obs: np.ndarray) -> np.ndarray:
-        nonlocal state
-        saved = torch.get_rng_state()
-        torch.set_rng_state(state)
-        try:
-            out = np.asarray(algo.sample_action(np.asarray(obs, np.float32)), np.float64)
-            state = torch.get_rng_state()
-        finally:
-            torch.set_rng_state(saved)
-        return out
-
-    return sample
-
-
 def diagnose_day(config, act, sample=None, samples: int = 32, threshold: float = residual.THRESHOLD) -> dict:
     """The diagnosis of `act(obs (B, F)) -> actions (B, 2)` on `config`'s evaluation day (`residual.summarise`,
     with the per-step rows and the four days' totals). `sample(obs)`: one stochastic action per row, or None."""
@@ -146,6 +125,8 @@ def diagnose(
 ) -> dict:
     """`diagnose_day` for MODEL in the scenario and env it trained in (`scenario` and the keys of `env` override
     them), sampling its stochastic policy `samples` times a step from torch generator seed `seed`."""
+    from sbdata.policies.sac import seeded_sampler
+
     _, trained, kind = model_setup(model)
     name = scenario or trained.get("scenario")
     if name is None:
@@ -157,7 +138,7 @@ def diagnose(
     out = diagnose_day(
         config,
         lambda obs: np.asarray(algo.predict(np.asarray(obs, np.float32)), np.float64),
-        sampler(algo, seed),
+        seeded_sampler(algo, seed),
         samples,
     )
     return {"model": str(model), "model_kind": kind, "observation_shape": list(shape), "env": settings,
