@@ -42,29 +42,15 @@ class ReplayWeather:
     @classmethod
     def from_csv(cls, path: str | Path, max_gap_s: float = 6 * 3600.0) -> ReplayWeather:
         path = Path(path)
-        if not path.is_file():
-            raise WeatherError(f"weather file {str(path)!r} does not exist")
-        try:
-            frame = pd.read_csv(path)
-        except (ValueError, OSError, UnicodeDecodeError) as exc:
-            raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
-        missing = {"Time", "TempF"} - set(frame.columns)
-        if missing:
-            raise WeatherError(
-                f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: sbsim-format files need "
-                "'Time' (YYYYMMDD-HHMM, UTC) and 'TempF' (degrees Fahrenheit)"
-            )
-        try:
-            stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
-        except (ValueError, TypeError) as exc:
-            raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
+        frame, times = _read_csv(
+            path, "TempF", "sbsim-format files need 'Time' (YYYYMMDD-HHMM, UTC) and 'TempF' (degrees Fahrenheit)"
+        )
         temp_f = pd.to_numeric(frame["TempF"], errors="coerce").to_numpy(np.float64)
         if len(temp_f) < 2:
             raise WeatherError(f"weather file {str(path)!r} has {len(temp_f)} data rows; it needs at least 2")
         if not np.all(np.isfinite(temp_f)):
             row = int(np.flatnonzero(~np.isfinite(temp_f))[0])
             raise WeatherError(f"weather file {str(path)!r}: TempF is not a number in data row {row}")
-        times = ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
         order = np.argsort(times, kind="stable")
         times, temp_f = times[order], temp_f[order]
         if np.any(np.diff(times) == 0):
@@ -114,23 +100,9 @@ def cloud_cover_from_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     missing (the files write -9999, or leave it empty) are dropped.
     """
     path = Path(path)
-    if not path.is_file():
-        raise WeatherError(f"weather file {str(path)!r} does not exist")
-    try:
-        frame = pd.read_csv(path, usecols=lambda c: c in ("Time", "SkyCoverage"))
-    except (ValueError, OSError, UnicodeDecodeError) as exc:
-        raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
-    missing = {"Time", "SkyCoverage"} - set(frame.columns)
-    if missing:
-        raise WeatherError(
-            f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: the sky cover needs 'Time' "
-            "(YYYYMMDD-HHMM, UTC) and 'SkyCoverage' (%)"
-        )
-    try:
-        stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
-    except (ValueError, TypeError) as exc:
-        raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
-    times = ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
+    frame, times = _read_csv(
+        path, "SkyCoverage", "the sky cover needs 'Time' (YYYYMMDD-HHMM, UTC) and 'SkyCoverage' (%)", only=True
+    )
     order = np.argsort(times, kind="stable")
     if np.any(np.diff(times[order]) == 0):
         raise WeatherError(f"weather file {str(path)!r} repeats a timestamp")
@@ -139,6 +111,26 @@ def cloud_cover_from_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     if len(times) < 2:
         raise WeatherError(f"weather file {str(path)!r} has {len(times)} valid SkyCoverage values; it needs 2")
     return times, cover
+
+
+def _read_csv(path: Path, column: str, need: str, only: bool = False) -> tuple[pd.DataFrame, np.ndarray]:
+    """An sbsim-format file's rows (only `Time` and `column` with `only`) and their `Time` as UTC epoch seconds, in
+    file order; a missing file, an unreadable one, a missing column (`need` says what is needed) or a bad `Time` is
+    a `WeatherError` naming the file."""
+    if not path.is_file():
+        raise WeatherError(f"weather file {str(path)!r} does not exist")
+    try:
+        frame = pd.read_csv(path, usecols=(lambda c: c in ("Time", column)) if only else None)
+    except (ValueError, OSError, UnicodeDecodeError) as exc:
+        raise WeatherError(f"weather file {str(path)!r} is not a readable CSV file: {exc}") from exc
+    missing = {"Time", column} - set(frame.columns)
+    if missing:
+        raise WeatherError(f"weather file {str(path)!r} lacks column(s) {sorted(missing)}: {need}")
+    try:
+        stamps = pd.to_datetime(frame["Time"], format="%Y%m%d-%H%M", utc=True)
+    except (ValueError, TypeError) as exc:
+        raise WeatherError(f"weather file {str(path)!r}: 'Time' must be YYYYMMDD-HHMM: {exc}") from exc
+    return frame, ((stamps - pd.Timestamp(0, tz="UTC")) / pd.Timedelta(seconds=1)).to_numpy(np.float64)
 
 
 def _sky_samples(path: Path, times: np.ndarray, cover: np.ndarray, rows: np.ndarray | None = None) -> tuple:
