@@ -255,6 +255,7 @@ def sized_setup(
         air_terms = np.empty(nz)
         water_terms = np.empty(nz)
         coil_terms = np.empty(nz)
+        heating = 0
         t_mix[b] = mixed_air(t_rec[b], t_inf[b], air_k[b], p)
         t_sa[b] = air_k[b]
         for z in range(nz):
@@ -267,9 +268,10 @@ def sized_setup(
             )  # fmt: skip
             new_mode[b, z], damper[b, z], valve[b, z], discharge[b, z], heat[b, z] = m, d, v, t_d, q
             air_terms[z], water_terms[z], coil_terms[z] = d * zone_air[z], v * zone_water[z], q_coil
+            heating += v > 0.0
         flow[b] = pairwise_sum(air_terms, 0, nz)
         water_flow[b] = pairwise_sum(water_terms, 0, nz)
-        requests[b] = pairwise_sum(np.ceil(valve[b]), 0, nz)
+        requests[b] = heating  # the boxes whose valve is open
         reheat = pairwise_sum(coil_terms, 0, nz)
         return_k[b] = water_k[b] - reheat / (water_flow[b] * WATER_HEAT_CAPACITY) if water_flow[b] > 0 else water_k[b]
     return new_mode, damper, valve, discharge, heat, t_mix, t_sa, flow, water_flow, return_k, requests
