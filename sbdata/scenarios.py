@@ -128,7 +128,7 @@ def _realistic(base: Scenario) -> Scenario:
 
 REALISTIC_BASES = (  # the sbsim scenarios with a realistic twin
     *("sb1-winter", "sb1-summer", "sb1-shoulder"),
-    *(f"sb1-{climate}-{kind}" for climate in ("winter", "summer") for kind in ("days", "week")),
+    *(f"sb1-{climate}-{kind}" for climate in ("winter", "summer", "shoulder") for kind in ("days", "week")),
 )
 SCENARIOS.update({s.name: s for s in map(_realistic, [SCENARIOS[n] for n in REALISTIC_BASES])})
 RESET_KINDS = ("operational", "conditioned")

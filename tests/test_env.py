@@ -317,10 +317,23 @@ def test_shipped_scenarios_reward_caps_are_above_what_the_building_draws(name):
     assert most < sc.reward_max_electricity_w
 
 
-@pytest.mark.parametrize("env_id", ["sbdata/SB1RealisticWinter-v0", "sbdata/SB1RealisticSummer-v0"])
+def test_every_realistic_scenario_has_a_gymnasium_id():
+    from sbdata.scenarios import SCENARIOS
+
+    ids = {spec.kwargs["scenario"]: name for name, spec in gym.registry.items() if name.startswith("sbdata/")}
+    realistic = sorted(n for n, s in SCENARIOS.items() if s.physics == "realistic")
+    assert len(realistic) == 9 and all(n in ids for n in realistic)
+    assert ids["sb1-realistic-shoulder-days"] == "sbdata/SB1RealisticShoulderDays-v0"
+    assert ids["sb1-realistic-winter-week"] == "sbdata/SB1RealisticWinterWeek-v0"
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    ["sbdata/SB1RealisticWinter-v0", "sbdata/SB1RealisticSummer-v0", "sbdata/SB1RealisticShoulderDays-v0"],
+)
 def test_the_realistic_ids_run_their_shipped_networks_with_interior_mass(env_id):
     """The realistic scenarios' ids pass Gymnasium's checker on their shipped zone networks, which carry one
-    interior-mass node per air node, from shipped reset states."""
+    interior-mass node per air node, from shipped reset states (a day-sampling one from its run's)."""
     from sbdata.sim.thermal.zone_model import MASS_LAYER
 
     env = gym.make(env_id)
@@ -329,4 +342,5 @@ def test_the_realistic_ids_run_their_shipped_networks_with_interior_mass(env_id)
     params = core.building.thermal.params
     assert core.scenario.physics == "realistic" and core.building.terminals is not None
     assert params.n_mass == int(np.count_nonzero(params.node_layer == MASS_LAYER)) > 0
-    assert core.scenario.comfort_limit_pct == 5.0 and core.scenario.reward_max_electricity_w == 60_000.0
+    cap = 90_000.0 if core.scenario.run_start else 60_000.0  # the day-to-day weather's hotter days: docs/calibration.md
+    assert core.scenario.comfort_limit_pct == 5.0 and core.scenario.reward_max_electricity_w == cap
