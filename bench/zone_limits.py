@@ -45,6 +45,7 @@ import numpy as np
 from sbdata.fit_zone import (
     POLICY_NAMES,
     _check_day,
+    check_modes,
     fit_policies,
     fitted_modes,
     fitting_dates,
@@ -92,6 +93,12 @@ def main() -> None:
     if unknown := sorted(set(chosen) - set(VARIANTS)):
         raise SystemExit(f"--variants: unknown {', '.join(unknown)}; choose among {', '.join(VARIANTS)}")
     sc = get_scenario(args.scenario)
+    if not args.grid_only:
+        for variant in {"modes", "modes-excitation"} & set(chosen):
+            try:
+                check_modes(sc, MODES[0])
+            except ValueError as error:
+                raise SystemExit(f"--variants {variant}: {error}") from None
     grid = build_building(sc, fidelity="grid")
     fields = grid_run_fields(sc, progress=True)
     dates, held = sc.run_dates(), sc.held_out_dates()

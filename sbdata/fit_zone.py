@@ -250,6 +250,18 @@ def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarr
     )
 
 
+def check_modes(scenario: Scenario, modes_per_zone: int) -> None:
+    """Refuse modes for a scenario whose profile carries interior-mass nodes, before anything is recorded
+    (`zone_fit.fit` takes no modes beside mass nodes)."""
+    from sbdata.sim.profiles import get_profile
+
+    if modes_per_zone and get_profile(scenario.physics).physics.interior_mass:
+        raise ValueError(
+            f"{scenario.name}: its zone network carries interior-mass nodes ({scenario.physics} profile), which take "
+            f"no modes; fit it without them (--modes 0), not with {modes_per_zone} a zone"
+        )
+
+
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
                  progress: bool = True, excitation: bool = False) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
@@ -262,6 +274,7 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     fitting policies only)."""
     from sbdata.scenarios import grid_run_fields
 
+    check_modes(scenario, scenario.zone_modes)
     clock = time.perf_counter()
     grid = build_building(scenario, fidelity="grid")
     fields = grid_run_fields(scenario, progress=progress)
