@@ -93,12 +93,11 @@ def main() -> None:
     if unknown := sorted(set(chosen) - set(VARIANTS)):
         raise SystemExit(f"--variants: unknown {', '.join(unknown)}; choose among {', '.join(VARIANTS)}")
     sc = get_scenario(args.scenario)
-    if not args.grid_only:
-        for variant in {"modes", "modes-excitation"} & set(chosen):
-            try:
-                check_modes(sc, MODES[0])
-            except ValueError as error:
-                raise SystemExit(f"--variants {variant}: {error}") from None
+    if with_modes := [] if args.grid_only else [v for v in chosen if v in ("modes", "modes-excitation")]:
+        try:
+            check_modes(sc, MODES[0])
+        except ValueError as error:
+            raise SystemExit(f"--variants {','.join(with_modes)}: {error}") from None
     grid = build_building(sc, fidelity="grid")
     fields = grid_run_fields(sc, progress=True)
     dates, held = sc.run_dates(), sc.held_out_dates()

@@ -24,6 +24,7 @@ import scipy.sparse as sp
 from sbdata.jsonfiles import write_atomic, write_json
 from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
+from sbdata.sim.profiles import get_profile
 from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.thermal.zone_model import ZoneModel, cell_nodes
 from sbdata.sim.zone_fit import RecordPolicy, Trajectory, fit, node_residuals, record, residual_modes
@@ -253,8 +254,6 @@ def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarr
 def check_modes(scenario: Scenario, modes_per_zone: int) -> None:
     """Refuse modes for a scenario whose profile carries interior-mass nodes, before anything is recorded
     (`zone_fit.fit` takes no modes beside mass nodes)."""
-    from sbdata.sim.profiles import get_profile
-
     if modes_per_zone and get_profile(scenario.physics).physics.interior_mass:
         raise ValueError(
             f"{scenario.name}: its zone network carries interior-mass nodes ({scenario.physics} profile), which take "
