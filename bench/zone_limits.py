@@ -45,7 +45,6 @@ import numpy as np
 from sbdata.fit_zone import (
     POLICY_NAMES,
     _check_day,
-    check_modes,
     fit_policies,
     fitted_modes,
     fitting_dates,
@@ -93,11 +92,6 @@ def main() -> None:
     if unknown := sorted(set(chosen) - set(VARIANTS)):
         raise SystemExit(f"--variants: unknown {', '.join(unknown)}; choose among {', '.join(VARIANTS)}")
     sc = get_scenario(args.scenario)
-    if with_modes := [] if args.grid_only else [v for v in chosen if v in ("modes", "modes-excitation")]:
-        try:
-            check_modes(sc, MODES[0])
-        except ValueError as error:
-            raise SystemExit(f"--variants {','.join(with_modes)}: {error}") from None
     grid = build_building(sc, fidelity="grid")
     fields = grid_run_fields(sc, progress=True)
     dates, held = sc.run_dates(), sc.held_out_dates()
@@ -225,7 +219,7 @@ def networks(sc, grid, fields, dates, held, fit_dates, chosen, recorded, work, r
                     recorded_date(grid, sc, d, fields[dates.index(d)], work, modes, excitation=True, progress=True)
                     for d in fit_dates
                 ]
-            data = Trajectory.concat([select_modes(t, len(zl), keep) for t in days])
+            data = Trajectory.concat([select_modes(t, t.nodes_pre.shape[-1] - modes.shape[0], keep) for t in days])
             params = fit(grid, data, horizon=horizon, modes=modes[keep])
         else:
             data = Trajectory.concat([recorded(d, centre) for d in fit_dates])
@@ -280,7 +274,7 @@ def leading(per_zone: int, n: int, n_zones: int) -> np.ndarray:
 
 
 def select_modes(traj: Trajectory, n_nodes: int, keep: np.ndarray) -> Trajectory:
-    """The trajectory with its nodes and the modes `keep` only."""
+    """The trajectory with its first `n_nodes` nodes (cell nodes, then any mass nodes) and the modes `keep` only."""
     cols = np.concatenate([np.arange(n_nodes), n_nodes + keep])
     rest = {f: getattr(traj, f) for f in Trajectory.fields()[2:]}
     return Trajectory(nodes_pre=traj.nodes_pre[..., cols], nodes_post=traj.nodes_post[..., cols], **rest)

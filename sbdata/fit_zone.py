@@ -24,7 +24,6 @@ import scipy.sparse as sp
 from sbdata.jsonfiles import write_atomic, write_json
 from sbdata.scenarios import STEPS_PER_DAY, Scenario, grid_reset_field
 from sbdata.scenarios import build as build_building
-from sbdata.sim.profiles import get_profile
 from sbdata.sim.simulator import Building, reset, step
 from sbdata.sim.thermal.zone_model import ZoneModel, cell_nodes
 from sbdata.sim.zone_fit import RecordPolicy, Trajectory, fit, node_residuals, record, residual_modes
@@ -251,16 +250,6 @@ def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarr
     )
 
 
-def check_modes(scenario: Scenario, modes_per_zone: int) -> None:
-    """Refuse modes for a scenario whose profile carries interior-mass nodes, before anything is recorded
-    (`zone_fit.fit` takes no modes beside mass nodes)."""
-    if modes_per_zone and get_profile(scenario.physics).physics.interior_mass:
-        raise ValueError(
-            f"{scenario.name}: its zone network carries interior-mass nodes ({scenario.physics} profile), which take "
-            f"no modes; fit it without them (--modes 0), not with {modes_per_zone} a zone"
-        )
-
-
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
                  progress: bool = True, excitation: bool = False) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
@@ -273,7 +262,6 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     fitting policies only)."""
     from sbdata.scenarios import grid_run_fields
 
-    check_modes(scenario, scenario.zone_modes)
     clock = time.perf_counter()
     grid = build_building(scenario, fidelity="grid")
     fields = grid_run_fields(scenario, progress=progress)

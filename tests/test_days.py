@@ -282,20 +282,6 @@ def test_fit_zone_modes_and_excitation_are_refused_for_a_one_day_scenario(flag, 
     assert not (tmp_path / "out").exists()
 
 
-def test_fit_zone_refuses_modes_for_a_network_with_interior_mass_before_recording(tmp_path, capsys):
-    """The realistic profile's networks carry interior-mass nodes, which take no modes: refused at once, naming
-    the scenario, with nothing recorded or written (it used to fail after the modes' grid days)."""
-    from sbdata.cli import main
-
-    with pytest.raises(SystemExit) as exit_:
-        main(["fit-zone", "sb1-realistic-winter-days", "--modes", "2", "--out", str(tmp_path / "out"),
-              "--work", str(tmp_path / "work")])  # fmt: skip
-    assert exit_.value.code == 2
-    err = capsys.readouterr().err
-    assert "sb1-realistic-winter-days: its zone network carries interior-mass nodes" in err and "--modes 0" in err
-    assert not (tmp_path / "out").exists() and not (tmp_path / "work").exists()
-
-
 @pytest.mark.parametrize("modes", [0, 2])
 @pytest.mark.parametrize("climate", ["winter", "summer", "shoulder"])
 def test_a_shipped_days_network_reruns_its_fit_report(climate, modes):

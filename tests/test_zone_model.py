@@ -304,3 +304,41 @@ def test_a_zone_network_of_the_realistic_building_carries_its_interior_mass():
     err = run["zone_temp"] - data.zone_post
     assert np.sqrt((err**2).mean()) < 0.3
     assert np.all(np.abs(run["cost_usd"] / data.cost_usd.sum(axis=0) - 1.0) < 0.1)
+
+
+def test_modes_ride_beside_the_interior_mass_nodes():
+    """A realistic building's state carries its cell nodes, then its mass nodes, then its modes: the mass nodes
+    read their air node only (no modes), the network is stable, and a field maps onto that state."""
+    from sbdata.sim.inputs.clock import parse_time
+    from sbdata.sim.profiles import REALISTIC_BUILDING
+    from sbdata.sim.thermal.zone_model import MASS_LAYER, air_nodes
+
+    plan = generate_sb1_plan(scale=0.3, cell_size_m=REALISTIC_BUILDING.cell_size_m)
+    grid = make_building(plan, SinusoidWeather(273.15, 283.15), physics="realistic")
+    start = parse_time("2023-01-12T06:00", "US/Pacific")
+    cell_node, zl = cell_nodes(grid.floorplan)
+    snaps = []
+    record(
+        grid,
+        start,
+        294.0,
+        fit_policies(),
+        48,
+        snapshot=lambda k, f: snaps.append(node_residuals(cell_node, len(zl), f)),
+    )
+    modes = residual_modes(cell_node, zl[:, 0], np.concatenate(snaps), 2)
+    data = record(grid, start, 294.0, fit_policies(), 24, modes=modes)
+    n_mass = len(air_nodes(zl[:, 1]))
+    assert data.nodes_pre.shape[-1] == len(zl) + n_mass + modes.shape[0]
+    params = fit(grid, data, modes=modes)
+    assert params.n_mass == n_mass and params.n_modes == modes.shape[0]
+    mass = np.flatnonzero(params.node_layer == MASS_LAYER)
+    np.testing.assert_array_equal(mass, len(zl) + np.arange(n_mass))
+    a = params.a.tocsr()
+    assert a[mass][:, np.flatnonzero(params.node_layer == MODE_LAYER)].nnz == 0, "a mass node reads no modes"
+    assert np.abs(np.linalg.eigvals(a.toarray())).max() <= 1.0 + 1e-9
+    model = ZoneModel.from_params(params, grid.floorplan)
+    field = np.full(grid.floorplan.shape, 294.0)
+    state = model.field_to_nodes(field)[0]
+    np.testing.assert_allclose(state[: len(zl) + n_mass], 294.0)
+    np.testing.assert_allclose(state[len(zl) + n_mass :], 0.0, atol=1e-9)  # a uniform field has no pattern

@@ -9,7 +9,8 @@ sub-packages named in its own docstring:
 - `plan`: floor plans in sbsim's format and the SB1-like plan generator;
 - `inputs`: what no action changes: the clock, weather, occupancy, the thermostats' schedule, `exogenous`;
 - `thermal`: the two thermal fidelities: the control-volume grid and its Jacobi solve (`grid`,
-  `grid_kernels`, `grid_model`, `shuffle`) and the reduced-order zone network (`zone_model`);
+  `grid_kernels`, `grid_model`, `shuffle`, and the exact direct solve `implicit`), the reduced-order zone
+  network (`zone_model`) and the direct solve projected onto its nodes and modes (`projection`);
 - `hvac`: the devices (VAVs, AHU, boiler, pumps, fans) and the compiled step loops that run them and account
   their energy;
 - `costs`: tariffs, carbon intensities and sbsim's 3C reward.

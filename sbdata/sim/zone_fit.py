@@ -221,8 +221,6 @@ def fit(
     cell_node, zl = cell_nodes(fp, layer_edges, centre_cells)
     n_modes = 0 if modes is None else modes.shape[0]
     mass_of = air_nodes(zl[:, 1]) if has_mass(building) else np.zeros(0, int)  # the air node of each mass node
-    if n_modes and len(mass_of):
-        raise ValueError("a zone network with interior-mass nodes takes no modes")
     expected = cell_node.max() + 1 + len(mass_of) + n_modes
     if expected != data.nodes_pre.shape[-1]:
         raise ValueError(
@@ -268,7 +266,8 @@ def fit(
     def node_row(p: int, with_modes: bool) -> tuple[dict, float, float]:
         """Node p's row of A, its e and its heat gain."""
         zone = zl[p, 0]
-        own_modes = modes_of_zone[zone] if with_modes else []
+        # The modes are patterns of the air and wall field; a mass node reads only its air node.
+        own_modes = modes_of_zone[zone] if with_modes and zl[p, 1] != MASS_LAYER else []
         # A mass node exchanges heat with the air above it only; the air with its own mass node only.
         others = [o for o in nodes_of_zone[zone] if o != p and zl[o, 1] != MASS_LAYER]
         if zl[p, 1] == MASS_LAYER:
