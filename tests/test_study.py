@@ -766,3 +766,23 @@ def test_the_readme_main_job_runs_end_to_end_at_tiny_budgets(real_catalogue, tmp
     assert {e["method"] for e in entries if not e.get("params")} == {"floor (floor)", "schedule", "random"}
     for e in trained:
         assert f"| {e['method']} | {e['params']['dataset']} |" in printed
+
+
+def test_a_run_in_a_box_of_its_own_is_measured_against_its_box_not_called_a_floor():
+    """eval/residual's runs widen the action box, where no floor was searched: their entries and reference rows
+    name the box, and the reference (min-action there, which SAC beats) is not called a floor."""
+    from sbdata.study.leaderboard import box_label, load_records, merge
+
+    assert box_label({"water_bounds_k": [310.0, 365.0], "air_bounds_k": [280.0, 300.0]}) == (
+        ", water 310–365 K, air 280–300 K"
+    )
+    assert box_label({"buffer": "empty"}) == ""
+    records, _ = load_records(EVAL / "residual")
+    entries = merge(records)
+    box = "zone fidelity, operational reset, water 310–365 K, air 280–300 K"
+    assert {e["measured_on"] for e in entries} == {box}
+    names = {e["method"] for e in entries}
+    assert "min-action (no floor searched for this box)" in names and not any(n.startswith("floor") for n in names)
+    sac = next(e for e in entries if e["method"] == "sac-widened-bounds")
+    reference = next(e for e in entries if e["method"].startswith("min-action"))
+    assert sac["total_cost_usd"]["mean"] < reference["deterministic_cost_usd"]  # why it is not called a floor

@@ -129,6 +129,13 @@ def env_label(scenario: str, env: dict, version: str = "") -> str:
     return f"{cfg.fidelity} fidelity, {building}{scale}"
 
 
+def box_label(params: dict) -> str:
+    """', water 310-365 K, air 280-300 K' for a run whose action box is not its scenario's ('' otherwise)."""
+    parts = [f"{name} {lo:g}–{hi:g} K" for name in ("water", "air") if (b := params.get(f"{name}_bounds_k"))
+             for lo, hi in [b]]  # fmt: skip
+    return "".join(f", {p}" for p in parts)
+
+
 def reward_scheme(entry: dict) -> str:
     """'time-adaptive' (unoccupied weights set), 'weights' (other fixed weights) or 'default'."""
     if entry["params"].get("reward_weights_unoccupied") is not None:
@@ -180,7 +187,7 @@ def merge(records: list[dict]) -> list[dict]:
             "converged_seeds": (
                 sum(_is_converged(r) for r in rs) if all("convergence" in r["summary"] for r in rs) else None
             ),
-            "measured_on": env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]),
+            "measured_on": env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]) + box_label(run["params"]),
             **{m: interval([c[m] for c in conv]) for m in METRICS if m != "normalised_score"},
             "normalised_score": interval([_score(r, r["summary"]["converged"]["total_cost_usd"]) for r in rs]),
             "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
@@ -205,13 +212,17 @@ def merge(records: list[dict]) -> list[dict]:
             baselines[where] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy"))
     for rs in groups.values():
         s0 = rs[0]["summary"]
-        where = (
-            rs[0]["run"]["scenario"],
-            env_label(rs[0]["run"]["scenario"], rs[0]["run"]["env"], rs[0]["sbdata_version"]),
-        )
+        run = rs[0]["run"]
+        measured_on = env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]) + box_label(run["params"])
+        where = (run["scenario"], measured_on)
         baselines.setdefault(where, (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy")))
     for (scenario, measured_on), (floor, sched, random, floor_policy) in sorted(baselines.items()):
-        rows = (("schedule", sched), (f"floor ({floor_policy or 'min-action'})", floor), ("random", random))
+        # In a box of its own no floor was searched (`sbdata.floor_store` keys floors by the bounds): the reference
+        # is min-action there, which a policy can beat, so it is not called a floor.
+        floor_name = f"floor ({floor_policy or 'min-action'})"
+        if (", water " in measured_on or ", air " in measured_on) and floor_policy in (None, "min-action"):
+            floor_name = "min-action (no floor searched for this box)"
+        rows = (("schedule", sched), (floor_name, floor), ("random", random))
         for name, cost in rows:
             if cost is not None:
                 entries.append(
