@@ -221,3 +221,30 @@ def test_floor_search_seeds_that_cma_would_not_repeat_are_refused(capsys):
         with pytest.raises(SystemExit):
             main(["floor-search", "--seed", str(bad)])
         assert "argument --seed" in capsys.readouterr().err
+
+
+def test_a_floor_is_searched_and_shown_for_a_box_of_its_own(tiny_env, capsys, tmp_path):
+    """--water-bounds/--air-bounds name the action box: `sbdata floor` measures in it and its hint searches the
+    same box; a box the devices do not accept is refused before anything is written."""
+    import shlex
+
+    from sbdata.cli import build_parser
+
+    box = ["--water-bounds", "310", "365", "--air-bounds", "280", "300"]
+    main(["floor", "--plan-scale", "0.15", "--uncalibrated", *box, "--json"])
+    wide = json.loads(capsys.readouterr().out)
+    main(["floor", "--plan-scale", "0.15", "--uncalibrated", "--json"])
+    default = json.loads(capsys.readouterr().out)
+    assert wide["rows"][2]["row"] == default["rows"][2]["row"] == "min-action"
+    assert (wide["rows"][2]["water_bounds_k"], default["rows"][2]["water_bounds_k"]) == ([310, 365], [310, 355])
+    main(["floor", "--plan-scale", "0.15", "--uncalibrated", *box])
+    hint = capsys.readouterr().out.split("min-action stands in (`")[1].split("`")[0]
+    assert hint.endswith("--uncalibrated") and "--water-bounds 310 365 --air-bounds 280 300" in hint
+    args = build_parser().parse_args(shlex.split(hint)[1:])
+    assert (args.water_bounds, args.air_bounds) == ([310.0, 365.0], [280.0, 300.0])
+    with pytest.raises(SystemExit) as e:
+        main(["floor-search", "--plan-scale", "0.15", "--uncalibrated", "--air-bounds", "300", "280",
+              "--out", str(tmp_path / "out")])  # fmt: skip
+    assert e.value.code == 2
+    assert "air_bounds_k (300.0, 280.0) is not allowed" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

@@ -44,6 +44,15 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="zone fidelity: the network whose state carries N modes a zone (default: the scenario's, 2 for "
         "sb1-*-days and sb1-*-week, else 0; 0 runs the days scenarios' node-mean networks: docs/validation.md)",
     )
+    for name, what in (("water", "supply water"), ("air", "supply air")):
+        parser.add_argument(
+            f"--{name}-bounds",
+            type=number,
+            nargs=2,
+            metavar=("LOW", "HIGH"),
+            help=f"the {what} setpoints (K) that actions -1 and +1 map onto (default: the scenario's); a floor is "
+            "searched and stored for its own box",
+        )
 
 
 def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
@@ -57,6 +66,9 @@ def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
                         ("--reset", args.reset), ("--zone-modes", args.zone_modes)):  # fmt: skip
         if value is not None:
             flags += [flag, repr(value) if isinstance(value, float) else str(value)]
+    for flag, bounds in (("--water-bounds", args.water_bounds), ("--air-bounds", args.air_bounds)):
+        if bounds is not None:
+            flags += [flag, *(f"{v:g}" for v in bounds)]
     if args.uncalibrated:
         flags.append("--uncalibrated")
     return shlex.join(flags)
@@ -74,4 +86,6 @@ def env_config(args: argparse.Namespace):
         plan_scale=args.plan_scale,
         weather_csv=args.weather,
         zone_modes=args.zone_modes,
+        water_bounds_k=None if args.water_bounds is None else tuple(args.water_bounds),
+        air_bounds_k=None if args.air_bounds is None else tuple(args.air_bounds),
     )

@@ -37,6 +37,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["reward_weights_unoccupied"] = list(args.reward_weights_unoccupied)
     if args.water_bounds:
         env["water_bounds_k"] = list(args.water_bounds)
+    if args.air_bounds:
+        env["air_bounds_k"] = list(args.air_bounds)
     return env
 
 
@@ -58,9 +60,6 @@ def add_parser(commands) -> None:
             type=number,
             metavar=("W_P", "W_E", "W_C"),
             help="time-adaptive weights for the steps with nobody in the building",
-        )
-        p.add_argument(
-            "--water-bounds", nargs=2, type=number, metavar=("LOW_K", "HIGH_K"), help="water setpoint range, K"
         )
         p.add_argument("--gamma", type=number, default=0.99)
         p.add_argument(
