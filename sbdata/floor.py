@@ -133,16 +133,27 @@ def measure_floor(config: EnvConfig, scan: bool | None = None, date: str | None 
 FLOOR_TOLERANCE_USD = 0.01  # a row this much below the floor, comfort held, means the search missed it
 
 
-SCAN_WATER_K = np.arange(310.0, 355.1, 5.0)
-SCAN_AIR_K = np.arange(285.0, 300.1, 5.0)
-COMFORT_SCAN_AIR_K = np.arange(285.0, 300.1, 1.0)  # the comfort-limited scan: the supply air by the kelvin
+SCAN_WATER_STEPS = 10  # the scan's water setpoints, bound to bound (5 K apart in the default 310-355 K box)
+SCAN_AIR_STEPS = 4  # its air setpoints, bound to bound (5 K apart in the default 285-300 K box)
+COMFORT_SCAN_AIR_STEP_K = 1.0  # the comfort-limited scan: the supply air by the kelvin from its low bound
 
 
-def _scan(config: EnvConfig, date: str | None = None, air_k: np.ndarray = SCAN_AIR_K):
+def scan_setpoints(bounds: Bounds, comfort: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """The scan's water and air setpoints (K), spanning the box `bounds` corner to corner (with `comfort` the air
+    by the kelvin): a box of its own is scanned to its own corners."""
+    (w0, w1), (a0, a1) = bounds.water_k, bounds.air_k
+    air = np.linspace(a0, a1, SCAN_AIR_STEPS)
+    if comfort:  # by the kelvin, and the coarse points (which the default box's kelvins already hold)
+        air = np.union1d(np.arange(a0, a1 + 1e-9, COMFORT_SCAN_AIR_STEP_K), air)
+    return np.linspace(w0, w1, SCAN_WATER_STEPS), air
+
+
+def _scan(config: EnvConfig, date: str | None = None, comfort: bool = False):
     """The scan's (water, air) setpoints (K) and their days, all run side by side in one vector env."""
     sc = config.resolve()
-    water, air = (a.ravel() for a in np.meshgrid(SCAN_WATER_K, air_k, indexing="ij"))
-    actions = Bounds(sc.water_bounds_k, sc.air_bounds_k).to_action(water, air)
+    bounds = Bounds(sc.water_bounds_k, sc.air_bounds_k)
+    water, air = (a.ravel() for a in np.meshgrid(*scan_setpoints(bounds, comfort), indexing="ij"))
+    actions = bounds.to_action(water, air)
     dates = None if date is None else [date] * len(water)
     return water, air, run_episodes(config, lambda obs, t: actions, [sc.evaluation_seed] * len(water), dates)
 
@@ -166,8 +177,8 @@ def best_constants(config: EnvConfig, date: str | None = None) -> list[dict]:
     left out where no constant keeps it); one scan serves both, the coarse row reading its coarse points."""
     sc = config.resolve()
     limit = sc.comfort_limit_pct
-    water, air, days = _scan(config, date, SCAN_AIR_K if limit is None else COMFORT_SCAN_AIR_K)
-    coarse = np.isin(air, SCAN_AIR_K)
+    water, air, days = _scan(config, date, comfort=limit is not None)
+    coarse = np.isin(air, scan_setpoints(Bounds(sc.water_bounds_k, sc.air_bounds_k))[1])
     picks = [("best-constant", coarse, f"best of {coarse.sum()}")]
     if limit is not None:
         within = np.array([d.comfort_violation_pct <= limit + 1e-9 for d in days])

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from sbdata.cli import main
@@ -248,3 +249,19 @@ def test_a_floor_is_searched_and_shown_for_a_box_of_its_own(tiny_env, capsys, tm
     assert e.value.code == 2
     assert "air_bounds_k (300.0, 280.0) is not allowed" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_the_constant_scan_spans_its_box_corner_to_corner():
+    """The best-constant scan (and the floor search's start point from it) reaches the corners of whatever box it
+    runs in: in a widened box the cheapest constant can be a corner the default box's scan never tried."""
+    from sbdata.floor import scan_setpoints
+    from sbdata.policies import Bounds
+
+    water, air = scan_setpoints(Bounds((310.0, 355.0), (285.0, 300.0)))
+    np.testing.assert_array_equal(water, np.arange(310.0, 355.1, 5.0))  # the default box: 5 K apart, as always
+    np.testing.assert_array_equal(air, [285.0, 290.0, 295.0, 300.0])
+    np.testing.assert_array_equal(scan_setpoints(Bounds((310.0, 355.0), (285.0, 300.0)), comfort=True)[1],
+                                  np.arange(285.0, 300.1, 1.0))  # fmt: skip
+    water, air = scan_setpoints(Bounds((310.0, 365.0), (280.0, 300.0)), comfort=True)
+    assert (water[0], water[-1], air[0], air[-1]) == (310.0, 365.0, 280.0, 300.0)
+    assert set(np.linspace(280.0, 300.0, 4)) <= set(air)  # the coarse row's points are in the comfort scan
