@@ -78,7 +78,7 @@ class ProjectedModel:
         return np.asarray(self.zone_mean @ x.T).T
 
     def recirculation(self, x: np.ndarray, outside_k: np.ndarray) -> np.ndarray:
-        """Air-handler return temperature (B,), K: the mean of every zone's air."""
+        """Air-handler return temperature (B,), K: the mean of all the zones' air cells."""
         return x @ self.rec
 
     def initial_mass(self, x: np.ndarray) -> None:
@@ -101,6 +101,8 @@ def coupled_system(thermal: GridModel) -> tuple[sp.csr_matrix, np.ndarray, np.nd
         raise ValueError("the projection is of the direct solve with interior mass (the realistic profile)")
     if ig.n_radiant:
         raise ValueError("the projection takes no radiant nodes (Physics.interior_radiation)")
+    if thermal.physics.recirculation_whole_grid:
+        raise ValueError("the projection reads the return air as the zones' air mean, not recirculation_whole_grid's")
     n = ig.n
     with_mass = np.flatnonzero(ig.mass_storage > 0)
     faces = ig.matrix[:n, :n] - sp.diags(ig.storage + ig.mass_weight())  # faces and the outside film
