@@ -782,7 +782,7 @@ def test_a_run_in_a_box_of_its_own_is_measured_against_its_box_not_called_a_floo
     box = "zone fidelity, operational reset, water 310–365 K, air 280–300 K"
     assert {e["measured_on"] for e in entries} == {box}
     names = {e["method"] for e in entries}
-    assert "min-action (no floor searched for this box)" in names and not any(n.startswith("floor") for n in names)
+    assert "min-action (no floor stored for this box)" in names and not any(n.startswith("floor") for n in names)
     sac = next(e for e in entries if e["method"] == "sac-widened-bounds")
     reference = next(e for e in entries if e["method"].startswith("min-action"))
     assert sac["total_cost_usd"]["mean"] < reference["deterministic_cost_usd"]  # why it is not called a floor

@@ -217,11 +217,11 @@ def merge(records: list[dict]) -> list[dict]:
         where = (run["scenario"], measured_on)
         baselines.setdefault(where, (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy")))
     for (scenario, measured_on), (floor, sched, random, floor_policy) in sorted(baselines.items()):
-        # In a box of its own no floor was searched (`sbdata.floor_store` keys floors by the bounds): the reference
+        # Where a run's own box has no stored floor (`sbdata.floor_store` keys floors by the bounds), the reference
         # is min-action there, which a policy can beat, so it is not called a floor.
         floor_name = f"floor ({floor_policy or 'min-action'})"
         if (", water " in measured_on or ", air " in measured_on) and floor_policy in (None, "min-action"):
-            floor_name = "min-action (no floor searched for this box)"
+            floor_name = "min-action (no floor stored for this box)"
         rows = (("schedule", sched), (floor_name, floor), ("random", random))
         for name, cost in rows:
             if cost is not None:

@@ -53,9 +53,9 @@ def markdown(
         "score: 100 x (random - cost) / (random - floor), D4RL's convention on daily cost (0 = random actions, "
         "100 = the floor); empty for records without a random reference.",
     ]
-    if any(e["method"] == "min-action (no floor searched for this box)" for e in entries):
+    if any(e["method"] == "min-action (no floor stored for this box)" for e in entries):
         lines[-1] += (
-            " Where 'measured on' names a run's own bounds, no floor was searched for that box: its gap to floor and "
+            " Where 'measured on' names a run's own bounds and no floor is stored for that box, its gap to floor and "
             "score are against min-action in the box, which a policy can beat (a negative gap, a score above 100)."
         )
     for scenario, rows in gaps.items():
