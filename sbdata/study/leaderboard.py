@@ -129,11 +129,19 @@ def env_label(scenario: str, env: dict, version: str = "") -> str:
     return f"{cfg.fidelity} fidelity, {building}{scale}"
 
 
+OWN_BOX_REFERENCE = "min-action (no floor stored for this box)"  # the reference row of a box without a floor
+
+
 def box_label(params: dict) -> str:
     """', water 310-365 K, air 280-300 K' for a run whose action box is not its scenario's ('' otherwise)."""
-    parts = [f"{name} {lo:g}–{hi:g} K" for name in ("water", "air") if (b := params.get(f"{name}_bounds_k"))
-             for lo, hi in [b]]  # fmt: skip
-    return "".join(f", {p}" for p in parts)
+    bounds = [(name, params.get(f"{name}_bounds_k")) for name in ("water", "air")]
+    return "".join(f", {name} {b[0]:g}–{b[1]:g} K" for name, b in bounds if b)
+
+
+def _measured_on(record: dict) -> str:
+    """What a record's numbers were measured on, its own action box included."""
+    run = record["run"]
+    return env_label(run["scenario"], run["env"], record["sbdata_version"]) + box_label(run["params"])
 
 
 def reward_scheme(entry: dict) -> str:
@@ -187,7 +195,7 @@ def merge(records: list[dict]) -> list[dict]:
             "converged_seeds": (
                 sum(_is_converged(r) for r in rs) if all("convergence" in r["summary"] for r in rs) else None
             ),
-            "measured_on": env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]) + box_label(run["params"]),
+            "measured_on": _measured_on(rs[0]),
             **{m: interval([c[m] for c in conv]) for m in METRICS if m != "normalised_score"},
             "normalised_score": interval([_score(r, r["summary"]["converged"]["total_cost_usd"]) for r in rs]),
             "best_total_cost_usd": min(r["summary"]["best"]["total_cost_usd"] for r in rs),
@@ -210,18 +218,19 @@ def merge(records: list[dict]) -> list[dict]:
         where = (run["scenario"], entry["measured_on"])
         if not {"water_bounds_k", "air_bounds_k"} & set(run["params"]):  # the floor of the scenario's own action space
             baselines[where] = (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy"))
+    own_boxes = set()
     for rs in groups.values():
         s0 = rs[0]["summary"]
-        run = rs[0]["run"]
-        measured_on = env_label(run["scenario"], run["env"], rs[0]["sbdata_version"]) + box_label(run["params"])
-        where = (run["scenario"], measured_on)
+        where = (rs[0]["run"]["scenario"], _measured_on(rs[0]))
         baselines.setdefault(where, (s0["floor_usd"], s0["schedule_usd"], s0.get("random_usd"), s0.get("floor_policy")))
+        if box_label(rs[0]["run"]["params"]):
+            own_boxes.add(where)
     for (scenario, measured_on), (floor, sched, random, floor_policy) in sorted(baselines.items()):
         # Where a run's own box has no stored floor (`sbdata.floor_store` keys floors by the bounds), the reference
         # is min-action there, which a policy can beat, so it is not called a floor.
         floor_name = f"floor ({floor_policy or 'min-action'})"
-        if (", water " in measured_on or ", air " in measured_on) and floor_policy in (None, "min-action"):
-            floor_name = "min-action (no floor stored for this box)"
+        if (scenario, measured_on) in own_boxes and floor_policy in (None, "min-action"):
+            floor_name = OWN_BOX_REFERENCE
         rows = (("schedule", sched), (floor_name, floor), ("random", random))
         for name, cost in rows:
             if cost is not None:

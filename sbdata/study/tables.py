@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from sbdata.study.leaderboard import OWN_BOX_REFERENCE
+
 
 def _cell(interval: dict | None, fmt: str) -> str:
     return "" if interval is None else fmt.format(interval["mean"])
@@ -53,7 +55,7 @@ def markdown(
         "score: 100 x (random - cost) / (random - floor), D4RL's convention on daily cost (0 = random actions, "
         "100 = the floor); empty for records without a random reference.",
     ]
-    if any(e["method"] == "min-action (no floor stored for this box)" for e in entries):
+    if any(e["method"] == OWN_BOX_REFERENCE for e in entries):
         lines[-1] += (
             " Where 'measured on' names a run's own bounds and no floor is stored for that box, its gap to floor and "
             "score are against min-action in the box, which a policy can beat (a negative gap, a score above 100)."
