@@ -3,6 +3,7 @@ against the grid fidelity and sbsim's 4.75 s per step (its full-size RL path on 
 
     python bench/env_speed.py                # the full-size sb1-summer scenario
     python bench/env_speed.py --episodes 2   # more episodes per measurement
+    python bench/env_speed.py --scenario sb1-realistic-winter-days --zone-models network projected
 
 Figures are whole episodes (288 steps) with random actions, reset included; the reset share is printed.
 Batches of `PARALLEL_MIN_BATCH` buildings or more run their kernels on numba's threads; the vector rows
@@ -91,6 +92,13 @@ def main() -> None:
     parser.add_argument("--grid-steps", type=int, default=12, help="grid-fidelity steps to time (0 to skip)")
     parser.add_argument("--repeats", type=int, default=3, help="measurements per figure; the best is printed")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], help="vector-env sizes B")
+    parser.add_argument(
+        "--zone-models",
+        nargs="+",
+        default=["network"],
+        choices=("network", "projected"),
+        help="zone models to time, each in the same run (projected: realistic -days/-week)",
+    )
     args = parser.parse_args()
     kwargs = {"scenario": args.scenario}
     if args.plan_scale is not None:
@@ -101,22 +109,26 @@ def main() -> None:
         f"machine: {machine}, {os.cpu_count()} CPUs, {platform.python_implementation()} {platform.python_version()}, "
         f"numba {numba.__version__} with {threads} threads"
     )
-    s = best(lambda: single(kwargs, args.episodes), args.repeats)
-    print(
-        f"single env, zone fidelity: {s['steps_per_s']:,.0f} steps/s (steps only {s['step_only_per_s']:,.0f}); "
-        f"one day {1000 * s['day_s']:.1f} ms; reset {100 * s['reset_share']:.1f}% of it; "
-        f"{SBSIM_S_PER_STEP * s['steps_per_s']:,.0f}x sbsim"
-    )
-    print("| B | threads | env-steps/s | steps only | reset share | x sbsim |")
-    print("|---|---|---|---|---|---|")
-    for b in args.batches:
-        for n in [threads, 1] if b >= PARALLEL_MIN_BATCH and threads > 1 else [1]:
-            set_kernel_threads(n)
-            v = best(lambda b=b: vector(kwargs, b, args.episodes), args.repeats)
-            print(
-                f"| {b} | {n} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | "
-                f"{100 * v['reset_share']:.1f}% | {SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
-            )
+    rates = {}
+    for model in args.zone_models:
+        s = best(lambda model=model: single({**kwargs, "zone_model": model}, args.episodes), args.repeats)
+        rates[model] = s["steps_per_s"]
+        print(
+            f"single env, zone fidelity, {model}: {s['steps_per_s']:,.0f} steps/s (steps only "
+            f"{s['step_only_per_s']:,.0f}); one day {1000 * s['day_s']:.1f} ms; reset {100 * s['reset_share']:.1f}% "
+            f"of it; {SBSIM_S_PER_STEP * s['steps_per_s']:,.0f}x sbsim"
+        )
+    print("| zone model | B | threads | env-steps/s | steps only | reset share | x sbsim |")
+    print("|---|---|---|---|---|---|---|")
+    for model in args.zone_models:
+        for b in args.batches:
+            for n in [threads, 1] if b >= PARALLEL_MIN_BATCH and threads > 1 else [1]:
+                set_kernel_threads(n)
+                v = best(lambda b=b, m=model: vector({**kwargs, "zone_model": m}, b, args.episodes), args.repeats)
+                print(
+                    f"| {model} | {b} | {n} | {v['env_steps_per_s']:,.0f} | {v['step_only_per_s']:,.0f} | "
+                    f"{100 * v['reset_share']:.1f}% | {SBSIM_S_PER_STEP * v['env_steps_per_s']:,.0f} |"
+                )
     set_kernel_threads(kernel_threads())
     if args.grid_steps:
         env = SB1Env(fidelity="grid", **kwargs)
@@ -128,7 +140,7 @@ def main() -> None:
         g = (time.perf_counter() - t) / args.grid_steps
         print(
             f"grid fidelity: {g:.3f} s/step ({1 / g:.1f} steps/s), {SBSIM_S_PER_STEP / g:.1f}x sbsim; "
-            f"zone is {g * s['steps_per_s']:,.0f}x the grid"
+            + ", ".join(f"zone ({m}) is {g * r:,.0f}x the grid" for m, r in rates.items())
         )
 
 

@@ -31,6 +31,8 @@ class EnvConfig:
     water_below_outside: "raise" (sbsim's assert, `WaterBelowOutsideError`) or "clip" (raise the
     setpoint to the outdoor temperature, flagged in info["water_clipped"]). zone_modes: at zone fidelity,
     the network whose state carries that many modes a zone (`Scenario.zone_modes`; docs/validation.md).
+    zone_model: at zone fidelity, "network" (the fitted network) or "projected" (the grid's own system
+    projected onto nodes and modes, realistic day-sampling scenarios: `Scenario.zone_model`).
     """
 
     scenario: str = "sb1-summer"
@@ -49,6 +51,7 @@ class EnvConfig:
     reward_max_electricity_w: float | None = None
     weather_csv: str | None = None
     zone_modes: int | None = None
+    zone_model: str | None = None
     env_discount: float = ENV_DISCOUNT
     water_below_outside: str = "raise"
     occupancy_normalization: float = 125.0
@@ -68,6 +71,7 @@ class EnvConfig:
             ("reward_max_electricity_w", "reward_max_electricity_w"),
             ("weather_csv", "weather_csv"),
             ("zone_modes", "zone_modes"),
+            ("zone_model", "zone_model"),
         ):
             value = getattr(self, key)
             if value is not None:

@@ -9,7 +9,8 @@ held-out check): zone-temperature RMSE, daily cost and CO2. Writes one network p
 `zone/<plan_key>-<scenario>.npz`, the report `zone/<plan_key>-report.json` and one
 `reset/<reset_key>.npz` per calibrated scenario (its reset field as node temperatures). A day-sampling
 scenario is fitted across many days (`run_fit_days`); with `zone_modes` N its network and reset states are
-named for it (`Scenario.network_name`, `reset_states_name`: `-modesN`).
+named for it (`Scenario.network_name`, `reset_states_name`: `-modesN`). `run_projection` writes a realistic
+day-sampling scenario's projected model (`-projected`) in place of a fitted network.
 """
 
 from __future__ import annotations
@@ -293,16 +294,71 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
               "modes_per_zone": modes_per_zone, "excitation": excitation,
               "zones_without_modes": params.meta.get("zones_without_modes", []), "days": []}  # fmt: skip
+    report |= _checked(zone_building, model, scenario, week, fit_dates, fields, recorded)
+    report["wall_time_s"] = time.perf_counter() - clock
+    write_json(out_dir / "zone" / f"{name}-report.json", report, sort_keys=False)
+    return report
+
+
+def _checked(zone_building, model, scenario: Scenario, week: Scenario | None, fit_dates: list[str],
+             fields: np.ndarray, recorded) -> dict:  # fmt: skip
+    """The closed-loop checks of a days model against the grid: every fitting and held-out date ("days") and,
+    with `week`, the week after them ("week")."""
+    dates = scenario.run_dates()
+    out: dict = {"days": []}
     for date in fit_dates + scenario.held_out_dates():
         rows = _check_day(zone_building, recorded(date), scenario.date_start_utc(date), fields[dates.index(date)],
                           model, STEPS_PER_DAY)  # fmt: skip
         for row in rows:
-            report["days"].append({"date": date, "used_in_fit": date in fit_dates, **row})
+            out["days"].append({"date": date, "used_in_fit": date in fit_dates, **row})
     if week is not None:
         start = week.start_local[:10]
         rows = _check_day(zone_building, recorded(start, week.n_steps), week.start_utc, fields[dates.index(start)],
                           model, week.n_steps)  # fmt: skip
-        report["week"] = {"scenario": week.name, "start": start, "rows": rows}
+        out["week"] = {"scenario": week.name, "start": start, "rows": rows}
+    return out
+
+
+PROJECTION_MODES = 2  # modes a zone in the shipped projected models (docs/validation.md)
+PROJECTION_WALLS = "pairs"  # their interior walls: a node per zone and the zone nearest across the wall
+
+
+def run_projection(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
+                   progress: bool = True) -> dict:  # fmt: skip
+    """Build a realistic day-sampling scenario's projected model (`sbdata.sim.thermal.projection`: the grid's
+    direct solve on the network's nodes, walls by zone pair and `PROJECTION_MODES` modes a zone from the
+    fitting dates' snapshots), write it and its reset states (every run date's field as a state), and check
+    it against the grid as `run_fit_days` checks a network. No number in it is fitted: the fitting dates
+    only give the modes their shapes."""
+    from sbdata.scenarios import grid_run_fields
+    from sbdata.sim.thermal.projection import project
+
+    if scenario.zone_model != "projected":
+        raise ValueError(f"{scenario.name}: a projected model is written for zone_model 'projected'")
+    clock = time.perf_counter()
+    grid = build_building(scenario, fidelity="grid")
+    fields = grid_run_fields(scenario, progress=progress)
+    dates = scenario.run_dates()
+    fit_dates = fitting_dates(scenario)
+
+    def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
+        return recorded_date(grid, scenario, date, fields[dates.index(date)], work_dir, n_steps=n_steps,
+                             progress=progress)  # fmt: skip
+
+    modes = fitted_modes(grid, scenario, fields, PROJECTION_MODES, work_dir, progress)
+    meta = {"plan_key": scenario.plan_key(), "modes_from": f"{scenario.name}/{','.join(fit_dates)}",
+            "modes_per_zone": PROJECTION_MODES, "walls": PROJECTION_WALLS}  # fmt: skip
+    model = project(grid.thermal, modes=modes, walls=PROJECTION_WALLS, meta=meta)
+    name = scenario.network_name()
+    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
+    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
+    states = model.field_to_nodes(fields)
+    model.save(out_dir / "zone" / f"{name}.npz")
+    write_atomic(out_dir / "reset" / f"{scenario.reset_states_name()}.npz", partial(np.savez_compressed, nodes=states))
+    zone_building = build_building(scenario, fidelity="zone", zone_params=model)
+    report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "model": "projected", "fit_dates": fit_dates,
+              "nodes": model.n, "modes_per_zone": PROJECTION_MODES, "walls": PROJECTION_WALLS}  # fmt: skip
+    report |= _checked(zone_building, model, scenario, week, fit_dates, fields, recorded)
     report["wall_time_s"] = time.perf_counter() - clock
     write_json(out_dir / "zone" / f"{name}-report.json", report, sort_keys=False)
     return report

@@ -42,6 +42,9 @@ class Scenario:
     held_out_every: int = 4  # of the sampled days, every n-th (the n-th, 2n-th, ...) is held out
     zone_network: str | None = None  # run the zone network fitted for this scenario (one of the same run)
     zone_modes: int = 0  # modes a zone the zone network's state carries (`sbdata fit-zone --modes`); 0: node means only
+    # "network": the fitted zone network; "projected": the grid's own system projected onto nodes and modes
+    # (`sbdata.sim.thermal.projection`, `sbdata fit-zone --projected`; realistic day-sampling runs)
+    zone_model: str = "network"
     physics: str = "sbsim"
     plan_seed: int = 0
     plan_scale: float = 1.0
@@ -159,15 +162,17 @@ class Scenario:
 
     def network_name(self) -> str:
         """File stem of the scenario's zone network: plan and physics, scenario, (operational) reset kind and
-        modes a zone."""
+        modes a zone, or `-projected` for the projected model."""
         stem = f"{self.plan_key()}-{self.zone_network or self.name}"
         stem = stem if not self.calibrated or self.reset == "conditioned" else f"{stem}-{self.reset}"
         return stem + self._modes_suffix()
 
     def reset_states_name(self) -> str:
         """File stem of the reset field as the zone network's states (`reset/<stem>.npz`): the reset key, and
-        the modes a zone (a network with modes has its own states of the same field)."""
+        the modes a zone (a network with modes has its own states of the same field) or `-projected`."""
         return self.reset_key() + self._modes_suffix()
 
     def _modes_suffix(self) -> str:
+        if self.zone_model == "projected":
+            return "-projected"
         return f"-modes{self.zone_modes}" if self.zone_modes else ""

@@ -30,6 +30,7 @@ from sbdata.sim.inputs.clock import utc_offset_hours
 from sbdata.sim.physics import Physics
 from sbdata.sim.profiles import get_profile
 from sbdata.sim.simulator import Building, make_building
+from sbdata.sim.thermal.projection import ProjectedModel
 from sbdata.sim.thermal.zone_model import ZoneParams
 
 DATA_DIR = Path(__file__).parent / "data"
@@ -134,7 +135,8 @@ SCENARIOS.update({s.name: s for s in map(_realistic, [SCENARIOS[n] for n in REAL
 RESET_KINDS = ("operational", "conditioned")
 # Scenario settings newer than the published records, each with the value that runs what ran before it
 # existed: digests leave a setting out at that value, so they stay what they were.
-SETTINGS_ADDED_LATER = {"zone_modes": 0, "comfort_limit_pct": None}
+SETTINGS_ADDED_LATER = {"zone_modes": 0, "comfort_limit_pct": None, "zone_model": "network"}
+ZONE_MODELS = ("network", "projected")
 
 
 HELD_OUT_SEED_BASE = 50_000  # held-out occupancy seeds are 50,000 + i; dataset recipes may not use them
@@ -163,6 +165,16 @@ def get_scenario(name: str | Scenario, **changes) -> Scenario:
         raise ScenarioError(f"unknown weather model {sc.weather_model!r}: allowed are sinusoid and daily")
     if isinstance(sc.zone_modes, bool) or not isinstance(sc.zone_modes, int) or sc.zone_modes < 0:
         raise ScenarioError(f"zone_modes must be a whole number >= 0, got {sc.zone_modes!r}")
+    if sc.zone_model not in ZONE_MODELS:
+        raise ScenarioError(f"unknown zone model {sc.zone_model!r}: allowed are {', '.join(ZONE_MODELS)}")
+    if sc.zone_model == "projected" and (sc.physics != "realistic" or sc.run_start is None or sc.zone_modes):
+        raise ScenarioError(
+            f"{sc.name}: the projected zone model is of the realistic profile's direct solve with interior mass, "
+            "for its day-sampling scenarios and their weeks (sb1-realistic-<climate>-days, -week), with its own "
+            f"modes (zone_modes 0); this scenario has physics {sc.physics!r}"
+            + ("" if sc.run_start else ", no continuous run")
+            + (f", zone_modes {sc.zone_modes}" if sc.zone_modes else "")
+        )
     limit = sc.comfort_limit_pct
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 <= limit <= 100):
         raise ScenarioError(f"comfort_limit_pct must be a percentage in [0, 100] or None, got {limit!r}")
@@ -199,9 +211,11 @@ def zone_params_path(scenario: Scenario) -> Path | None:
     """The zone network fitted for the scenario (`<plan_key>-<scenario>.npz`, else one for its whole plan;
     with zone_modes, only the scenario's own).
 
-    The cache (`sbdata fit-zone` output) comes before the networks shipped with the package.
+    The cache (`sbdata fit-zone` output) comes before the networks shipped with the package. A projected
+    model (`zone_model` "projected") is the scenario's own too.
     """
-    stems = (scenario.network_name(),) if scenario.zone_modes else (scenario.network_name(), scenario.plan_key())
+    own = scenario.zone_modes or scenario.zone_model != "network"
+    stems = (scenario.network_name(),) if own else (scenario.network_name(), scenario.plan_key())
     for base in (cache_dir() / "zone", DATA_DIR / "zone"):
         for stem in stems:
             path = base / f"{stem}.npz"
@@ -211,7 +225,9 @@ def zone_params_path(scenario: Scenario) -> Path | None:
 
 
 @lru_cache(maxsize=8)
-def _load_zone_params(path: str) -> ZoneParams:
+def _load_zone_params(path: str) -> ZoneParams | ProjectedModel:
+    if path.endswith("-projected.npz"):
+        return ProjectedModel.load(path)
     return ZoneParams.load(path)
 
 
@@ -221,9 +237,13 @@ def _plan(scenario: Scenario) -> np.ndarray:
 
 
 def build(
-    scenario: Scenario, fidelity: str = "zone", physics: Physics | None = None, zone_params: ZoneParams | None = None
+    scenario: Scenario,
+    fidelity: str = "zone",
+    physics: Physics | None = None,
+    zone_params: ZoneParams | ProjectedModel | None = None,
 ) -> Building:
-    """The scenario's building at `fidelity` ("zone" or "grid"); `zone_params` overrides the installed network.
+    """The scenario's building at `fidelity` ("zone" or "grid"); `zone_params` overrides the installed network
+    (or, with `zone_model` "projected", the projected model).
 
     physics: switches in place of the scenario's profile's (its building, plant and gains configurations stay)."""
     profile = get_profile(scenario.physics)
@@ -234,6 +254,12 @@ def build(
             raise ScenarioError(
                 f"no zone network with {scenario.zone_modes} modes a zone for {scenario.name}: networks with modes "
                 "are fitted for day-sampling scenarios (`sbdata fit-zone sb1-<climate>-days --modes N`) and their weeks"
+            )
+        if path is None and scenario.zone_model == "projected":
+            raise ScenarioError(
+                f"no projected zone model for {scenario.name}: build it with `sbdata fit-zone "
+                f"{scenario.zone_network or scenario.name} --projected` (it writes to {cache_dir() / 'zone'}), "
+                "or use fidelity='grid'"
             )
         if path is None:
             raise ScenarioError(
@@ -270,7 +296,7 @@ def reset_field(scenario: Scenario, building: Building, progress: bool = False) 
     if scenario.run_start is not None:
         return day_reset_fields(scenario, building, progress)[scenario.run_dates().index(scenario.start_local[:10])]
     if building.fidelity == "zone":
-        nodes = _stored_nodes(scenario, building.thermal.params.n_nodes)
+        nodes = _stored_nodes(scenario, building.thermal.n)
         if nodes is not None:
             return nodes
         field = grid_reset_field(scenario, progress=progress)
@@ -292,6 +318,7 @@ def _stored_nodes(scenario: Scenario, n_nodes: int) -> np.ndarray | None:
             found.append(f"{path} ({nodes.shape[-1]})")
     if found:
         modes = f" --modes {scenario.zone_modes}" if scenario.zone_modes else ""
+        modes = " --projected" if scenario.zone_model == "projected" else modes
         raise ScenarioError(
             f"{scenario.name}: the stored reset states do not fit its zone network of {n_nodes} state values: "
             f"{', '.join(found)}; they come from another network: refit with `sbdata fit-zone "
@@ -305,7 +332,7 @@ def day_reset_fields(scenario: Scenario, building: Building, progress: bool = Fa
     """The reset field of every day of the scenario's continuous run, in `run_dates()` order: (days, nodes)
     node temperatures at zone fidelity (shipped or cached), (days, H, W) grids at grid fidelity."""
     if building.fidelity == "zone":
-        nodes = _stored_nodes(scenario, building.thermal.params.n_nodes)
+        nodes = _stored_nodes(scenario, building.thermal.n)
         return nodes if nodes is not None else building.thermal.field_to_nodes(grid_run_fields(scenario, progress))
     return grid_run_fields(scenario, progress)
 

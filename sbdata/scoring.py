@@ -29,7 +29,7 @@ from sbdata.shipped import shipped
 
 HELD_OUT = 10
 # EnvConfig fields newer than the first evaluation records (left out of evaluation ids when unset)
-ADDED_LATER = ("reward_max_electricity_w", "weather_csv", "zone_modes")
+ADDED_LATER = ("reward_max_electricity_w", "weather_csv", "zone_modes", "zone_model")
 SCHEMA = shipped("eval") / "record.schema.json"
 
 

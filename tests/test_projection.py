@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from sbdata.fit_zone import fit_policies
+from sbdata.fit_zone import POLICY_NAMES, closed_loop, fit_policies
+from sbdata.scenarios import DATA_DIR, ScenarioError, day_reset_fields, get_scenario, zone_params_path
+from sbdata.scenarios import build as build_building
 from sbdata.sim.inputs.clock import parse_time
 from sbdata.sim.inputs.weather import SinusoidWeather
 from sbdata.sim.physics import Physics
 from sbdata.sim.plan.plan_generator import generate_sb1_plan
 from sbdata.sim.profiles import REALISTIC_BUILDING
 from sbdata.sim.simulator import make_building, reset, step
-from sbdata.sim.thermal.projection import coupled_system, project
+from sbdata.sim.thermal.projection import ProjectedModel, coupled_system, project
 from sbdata.sim.thermal.zone_model import cell_nodes
 from sbdata.sim.zone_fit import node_residuals, record, residual_modes
 
@@ -97,3 +100,103 @@ def test_the_projection_needs_the_direct_solve_with_interior_mass():
     realistic = make_building(plan, SinusoidWeather(273.15, 283.15), physics="realistic")
     with pytest.raises(ValueError, match="unknown walls 'rooms'"):
         project(realistic.thermal, walls="rooms")
+
+
+def test_a_saved_model_steps_to_the_same_bits_and_keeps_no_basis(building, tmp_path):
+    """`save` keeps the reduced system: read back, the model steps as the one built, from a uniform start too;
+    it cannot project a field (no basis) and says so; a file that is not a model is refused by name."""
+    built = project(building.thermal, walls="pairs", meta={"walls": "pairs"})
+    built.save(tmp_path / "m-projected.npz")
+    loaded = ProjectedModel.load(tmp_path / "m-projected.npz")
+    assert loaded.basis is None and loaded.meta == {"walls": "pairs"} and loaded.n == built.n
+    np.testing.assert_array_equal(loaded.initial(291.0, 2), built.initial(291.0, 2))
+    x, y = built.initial(291.0, 2), loaded.initial(291.0, 2)
+    q, out = np.full((2, building.n_zones), 1500.0), np.array([275.0, 280.0])
+    for _ in range(6):
+        x, _, _ = built.advance(x, q, out)
+        y, _, _ = loaded.advance(y, q, out)
+    np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="cannot project a grid field"):
+        loaded.field_to_nodes(np.full(building.floorplan.shape, 290.0))
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="bad.npz is not a projected zone model"):
+        ProjectedModel.load(tmp_path / "bad.npz")
+
+
+def test_a_building_steps_to_the_same_bits_alone_or_in_a_batch(building):
+    """Each building's solve is its own (a batched SuperLU solve rounds differently from a single one)."""
+    model = project(building.thermal, walls="pairs")
+    rng = np.random.default_rng(0)
+    x = model.initial(291.0, 5) + rng.normal(0.0, 0.5, (5, model.n))
+    q, out = rng.uniform(0.0, 3000.0, (5, building.n_zones)), rng.uniform(270.0, 285.0, 5)
+    batch, _, _ = model.advance(x, q, out)
+    for b in range(5):
+        alone, _, _ = model.advance(x[b : b + 1], q[b : b + 1], out[b : b + 1])
+        np.testing.assert_array_equal(alone[0], batch[b])
+
+
+def test_a_projected_model_of_another_plan_is_refused(building):
+    model = project(building.thermal, walls="zones")
+    other = generate_sb1_plan(scale=0.2)
+    with pytest.raises(ValueError, match="projected zone model is of a"):
+        make_building(other, SinusoidWeather(273.15, 283.15), physics="realistic", fidelity="zone", zone_params=model)
+
+
+def test_the_zone_model_setting_names_what_it_takes():
+    with pytest.raises(ScenarioError, match="unknown zone model 'exact'"):
+        get_scenario("sb1-realistic-winter-days", zone_model="exact")
+    for name in ("sb1-winter-days", "sb1-realistic-winter"):
+        with pytest.raises(ScenarioError, match="projected zone model is of the realistic profile"):
+            get_scenario(name, zone_model="projected")
+    with pytest.raises(ScenarioError, match="zone_modes 2"):
+        get_scenario("sb1-realistic-winter-days", zone_model="projected", zone_modes=2)
+    days = get_scenario("sb1-realistic-winter-days", zone_model="projected")
+    week = get_scenario("sb1-realistic-winter-week", zone_model="projected")
+    assert days.network_name() == week.network_name() and days.network_name().endswith("-operational-projected")
+    assert days.reset_states_name() == f"{days.reset_key()}-projected"
+
+
+@pytest.mark.parametrize("climate", ["winter", "summer", "shoulder"])
+def test_the_shipped_projected_model_reproduces_its_own_report(climate, tmp_path, monkeypatch):
+    """The shipped model and reset states, read from the package, rerun a held-out date of the report that
+    `sbdata fit-zone --projected` wrote when it built them (in memory, from the grid): the same costs."""
+    monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))  # the package's files only
+    sc = get_scenario(f"sb1-realistic-{climate}-days", zone_model="projected")
+    path = zone_params_path(sc)
+    assert path is not None and path.parent == DATA_DIR / "zone"
+    report = json.loads(path.with_name(path.stem + "-report.json").read_text())
+    assert report["model"] == "projected" and report["nodes"] == ProjectedModel.load(path).n
+    building = build_building(sc, fidelity="zone")
+    date = sc.held_out_dates()[0]
+    states = day_reset_fields(sc, building)
+    run = closed_loop(building, sc.date_start_utc(date), states[sc.run_dates().index(date)], fit_policies(), 288)
+    rows = [d for d in report["days"] if d["date"] == date]
+    assert [d["policy"] for d in rows] == list(POLICY_NAMES)
+    np.testing.assert_allclose(run["cost_usd"], [d["zone_cost_usd"] for d in rows], rtol=1e-9)
+
+
+def test_fit_zone_projected_refuses_what_it_cannot_build(capsys):
+    from sbdata.cli import main
+
+    for argv, message in (
+        (["sb1-realistic-winter-days", "--projected", "--modes", "2"], "--projected takes no --modes"),
+        (["sb1-winter-days", "--projected"], "projected zone model is of the realistic profile"),
+    ):
+        with pytest.raises(SystemExit) as exit_:
+            main(["fit-zone", *argv])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_the_week_runs_on_the_projected_model_through_gymnasium(tmp_path, monkeypatch):
+    """A user's first line: `gym.make(..., zone_model="projected")`, reset from the stored state of its date."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import sbdata  # noqa: F401 - registers the ids
+
+    monkeypatch.setenv("SBDATA_CACHE", str(tmp_path))
+    env = gym.make("sbdata/SB1RealisticWinterWeek-v0", zone_model="projected")
+    check_env(env.unwrapped, skip_render_check=True)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(2, np.float32))
+    assert np.isfinite(reward)

@@ -44,6 +44,12 @@ def add_env_arguments(parser: argparse.ArgumentParser) -> None:
         help="zone fidelity: the network whose state carries N modes a zone (default: the scenario's, 2 for "
         "sb1-*-days and sb1-*-week, else 0; 0 runs the days scenarios' node-mean networks: docs/validation.md)",
     )
+    parser.add_argument(
+        "--zone-model",
+        choices=("network", "projected"),
+        help="zone fidelity: the fitted network (default), or the grid's own system projected onto nodes and "
+        "modes (realistic day-sampling scenarios and their weeks; `sbdata fit-zone SCENARIO --projected`)",
+    )
     for name, what in (("water", "supply water"), ("air", "supply air")):
         parser.add_argument(
             f"--{name}-bounds",
@@ -63,7 +69,8 @@ def env_flags(args: argparse.Namespace, fidelity: bool = True) -> str:
     flags = ["--scenario", args.scenario]
     for flag, value in (("--fidelity", None if args.fidelity == "zone" or not fidelity else args.fidelity),
                         ("--physics", args.physics), ("--plan-scale", args.plan_scale), ("--weather", args.weather),
-                        ("--reset", args.reset), ("--zone-modes", args.zone_modes)):  # fmt: skip
+                        ("--reset", args.reset), ("--zone-modes", args.zone_modes),
+                        ("--zone-model", args.zone_model)):  # fmt: skip
         if value is not None:
             flags += [flag, repr(value) if isinstance(value, float) else str(value)]
     for flag, bounds in (("--water-bounds", args.water_bounds), ("--air-bounds", args.air_bounds)):
@@ -86,6 +93,7 @@ def env_config(args: argparse.Namespace):
         plan_scale=args.plan_scale,
         weather_csv=args.weather,
         zone_modes=args.zone_modes,
+        zone_model=args.zone_model,
         water_bounds_k=None if args.water_bounds is None else tuple(args.water_bounds),
         air_bounds_k=None if args.air_bounds is None else tuple(args.air_bounds),
     )

@@ -44,6 +44,14 @@ def add_parser(commands) -> None:
         "each zone's thermostat at random, so neighbouring zones heat independently (a third grid run a date). "
         "Default: on for a network with modes (as the shipped 2-mode networks were fitted), else off",
     )
+    fz.add_argument(
+        "--projected",
+        action="store_true",
+        help="realistic day-sampling scenarios (sb1-realistic-<climate>-days): instead of fitting a network, "
+        "project the grid's own system onto the network's nodes, walls by zone pair and 2 modes a zone "
+        "(docs/validation.md), written as the scenario's zone model 'projected' with its reset states, and "
+        "checked against the grid as a fitted network is",
+    )
     fz.add_argument("--uncalibrated", action="store_true", help="fit the uncalibrated variant's plan")
     fz.add_argument("--plan-scale", type=number, metavar="S", help="linear scale of the generated plan (default 1.0)")
     fz.set_defaults(run=run)
@@ -59,8 +67,24 @@ def run(args: argparse.Namespace) -> int:
         changes["plan_scale"] = args.plan_scale
     if args.modes is not None:
         changes["zone_modes"] = args.modes
+    if args.projected:
+        if args.modes or args.excitation or args.uncalibrated or args.plan_scale is not None:
+            raise ValueError("--projected takes no --modes, --excitation, --uncalibrated or --plan-scale: the "
+                             "projection has its own modes and is of the calibrated plan")  # fmt: skip
+        changes = {"zone_model": "projected"}
     scenarios = [get_scenario(name, **changes) for name in args.scenarios]
     out = Path(args.out) if args.out else cache_dir()
+    if args.projected:
+        from sbdata.fit_zone import run_projection
+        from sbdata.scenarios import SCENARIOS
+
+        if not all(s.sample_days for s in scenarios):
+            raise ValueError("--projected builds day-sampling scenarios' models (sb1-realistic-<climate>-days)")
+        for sc in scenarios:
+            weeks = [w.replace(zone_model="projected") for w in SCENARIOS.values() if w.zone_network == sc.name]
+            report = run_projection(sc, weeks[0] if weeks else None, out, Path(args.work) if args.work else None)
+            print(json.dumps({k: v for k, v in report.items() if k not in ("days", "week")}, indent=2))
+        return 0
     sampled = [s for s in scenarios if s.sample_days]
     if sampled:
         from sbdata.fit_zone import run_fit_days

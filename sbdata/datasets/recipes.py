@@ -45,6 +45,7 @@ ENV_KEYS = {
     "calibrated",
     "reset",
     "zone_modes",
+    "zone_model",
     "plan_scale",
     "observation",
     "reward_weights",

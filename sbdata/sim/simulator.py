@@ -45,9 +45,10 @@ from sbdata.sim.profiles import get_profile
 from sbdata.sim.sizing import Terminals, size_terminals
 from sbdata.sim.thermal.grid_model import GridModel, build_grid_model
 from sbdata.sim.thermal.implicit import build_implicit_grid
+from sbdata.sim.thermal.projection import ProjectedModel
 from sbdata.sim.thermal.zone_model import ZoneModel, ZoneParams
 
-ThermalModel = GridModel | ZoneModel
+ThermalModel = GridModel | ZoneModel | ProjectedModel
 
 # The sized plant's cooling design sun: every 15 minutes of the 21st of each month of 2023 under a clear sky (local
 # days, US/Pacific), UTC seconds. A south façade's peak is a winter one (1.8x July's on 12 January here): ASHRAE's
@@ -119,7 +120,7 @@ def make_building(
     occupancy: OccupancyConfig | None = None,
     reward: RewardConfig | None = None,
     fidelity: str = "grid",
-    zone_params: ZoneParams | None = None,
+    zone_params: ZoneParams | ProjectedModel | None = None,
     gains: GainsConfig | None = None,
     plant: PlantConfig | None = None,
     solar: SolarConfig | None = None,
@@ -129,7 +130,8 @@ def make_building(
     physics: a profile's name ("sbsim", "corrected", "realistic": `sbdata.sim.profiles`), whose building, plant
     and gains configurations stand in for those not given, or a `Physics` (with the defaults' configurations).
     fidelity: "grid" (sbsim's control-volume grid) or "zone" (the reduced-order network fitted to
-    the grid; needs `zone_params`, see `sbdata.sim.thermal.zone_model`).
+    the grid; needs `zone_params`, see `sbdata.sim.thermal.zone_model`, or a `ProjectedModel` of the grid's
+    system, `sbdata.sim.thermal.projection`).
     """
     if not isinstance(physics, Physics):
         profile = get_profile(physics)
@@ -145,6 +147,13 @@ def make_building(
     )
     if fidelity == "grid":
         thermal: ThermalModel = build_grid_model(fp, config, physics)
+    elif fidelity == "zone" and isinstance(zone_params, ProjectedModel):
+        if zone_params.shape != fp.shape or zone_params.n_zones != fp.n_zones:
+            raise ValueError(
+                f"the projected zone model is of a {zone_params.shape} grid of {zone_params.n_zones} zones; this "
+                f"plan is {fp.shape} with {fp.n_zones} zones"
+            )
+        thermal = zone_params
     elif fidelity == "zone":
         if zone_params is None:
             raise ValueError("fidelity 'zone' needs zone_params (fitted with sbdata.sim.zone_fit)")

@@ -29,6 +29,8 @@ def _env_keywords(args: argparse.Namespace) -> dict:
         env["weather_csv"] = args.weather
     if args.zone_modes is not None:
         env["zone_modes"] = args.zone_modes
+    if args.zone_model is not None:
+        env["zone_model"] = args.zone_model
     if args.observation != "sbsim":
         env["observation"] = args.observation
     if args.reward_weights:

@@ -20,41 +20,76 @@ it against the grid.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+import zipfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 from scipy.sparse.linalg import splu
 
+from sbdata.jsonfiles import write_atomic
 from sbdata.sim.thermal.grid_model import GridModel
 from sbdata.sim.thermal.zone_model import air_nodes, cell_nodes
 
 
 @dataclass(frozen=True)
 class ProjectedModel:
-    """A Galerkin-projected direct solve: state z (B, r), one factored (r, r) solve a step."""
+    """A Galerkin-projected direct solve: state z (B, r), one factored (r, r) solve a step.
 
-    basis: sp.csr_matrix  # V (N + N_m, r): the N CV unknowns, then the N_m mass nodes (CVs with mass)
-    factor: object  # scipy's SuperLU of V^T M V (W/K)
+    The reduced matrices step it; the basis and the full storage only project grid fields onto z, so a model
+    read back from its file (`save`, `load`: its reset states are stored beside it) has them None."""
+
+    system: sp.csr_matrix  # V^T M V (r, r), W/K
     storage: sp.csr_matrix  # V^T S V (r, r), W/K
     ambient: np.ndarray  # (r,) W/K to the outdoor air
     heat: sp.csr_matrix  # (r, Z): each zone's heat (W) onto the reduced unknowns
     zone_mean: sp.csr_matrix  # (Z, r): zone air means of a state
     rec: np.ndarray  # (r,) the air handler's return temperature (the zones' air mean) of a state
-    gather: sp.csr_matrix  # (N + N_m, H*W): a field's CVs and the mass under them at its CVs' temperatures
-    mass_factor: object  # scipy's SuperLU of V^T S V, for projecting fields
-    full_storage: sp.csr_matrix  # S (N + N_m, N + N_m) diagonal, W/K
+    uniform: np.ndarray  # (r,) the state of a uniform 1 K field (1 on the nodes, 0 on the modes)
     shape: tuple[int, int]
+    basis: sp.csr_matrix | None = None  # V (N + N_m, r): the N CV unknowns, then the N_m mass nodes
+    gather: sp.csr_matrix | None = None  # (N + N_m, H*W): a field's CVs and the mass under them at their CVs' K
+    full_storage: sp.csr_matrix | None = None  # S (N + N_m, N + N_m) diagonal, W/K
+    meta: dict = field(default_factory=dict)
+    factor: object = field(init=False, repr=False, compare=False)  # scipy's SuperLU of `system`
+    mass_factor: object = field(init=False, repr=False, compare=False)  # scipy's SuperLU of `storage`
 
     fidelity = "zone"
 
+    def __post_init__(self) -> None:
+        r = self.system.shape[0]
+        if self.system.shape != (r, r) or self.storage.shape != (r, r) or self.ambient.shape != (r,):
+            raise ValueError(f"projected model: the reduced matrices disagree on the size of the state ({r})")
+        if (
+            self.heat.shape[0] != r
+            or self.zone_mean.shape != (self.heat.shape[1], r)
+            or self.rec.shape != (r,)
+            or self.uniform.shape != (r,)
+        ):
+            raise ValueError("projected model: its heat, zone-mean and return-air maps do not fit its state")
+        object.__setattr__(self, "factor", splu(self.system.tocsc()))
+        object.__setattr__(self, "mass_factor", splu(self.storage.tocsc()))
+
     @property
     def n(self) -> int:
-        return self.basis.shape[1]
+        return self.system.shape[0]
+
+    @property
+    def n_zones(self) -> int:
+        return self.heat.shape[1]
 
     def field_to_nodes(self, field_k: np.ndarray) -> np.ndarray:
         """(B, r) storage-weighted projections of (B, H, W) or (H, W) fields, their mass at their CVs' K."""
+        if self.basis is None:
+            raise ValueError(
+                "this projected model was read from its file, which keeps the reduced system but not the basis, "
+                "so it cannot project a grid field (its reset states are stored beside it); build it with "
+                "sbdata.sim.thermal.projection.project, or rerun `sbdata fit-zone SCENARIO --projected`"
+            )
         f = np.asarray(field_k, np.float64).reshape(-1, self.shape[0] * self.shape[1])
         full = self.gather @ f.T
         return self.mass_factor.solve(np.ascontiguousarray(self.basis.T @ (self.full_storage @ full))).T
@@ -63,7 +98,7 @@ class ProjectedModel:
         """(B, r) states from a uniform K value, (r,) / (B, r) states, or (H, W) / (B, H, W) fields."""
         v = np.asarray(value, np.float64)
         if v.ndim == 0:
-            v = self.field_to_nodes(np.full(self.shape, float(v)))[0]
+            v = self.uniform * float(v)
         elif v.ndim >= 2 and v.shape[-2:] == self.shape:
             v = self.field_to_nodes(v)
         elif v.shape[-1] != self.n:
@@ -88,10 +123,42 @@ class ProjectedModel:
     def advance(
         self, x: np.ndarray, zone_q: np.ndarray, outside_k: np.ndarray, rngs: list | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One backward-Euler step: (new states, zeros for Jacobi iterations, zeros for the last increment)."""
+        """One backward-Euler step: (new states, zeros for Jacobi iterations, zeros for the last increment).
+
+        Each building is solved on its own, so a building steps to the same bits alone or in a batch."""
         rhs = self.storage @ x.T + self.heat @ np.asarray(zone_q, np.float64).T + np.outer(self.ambient, outside_k)
+        new = np.empty((x.shape[0], self.n))
+        for b in range(x.shape[0]):
+            new[b] = self.factor.solve(np.ascontiguousarray(rhs[:, b]))
         zeros = np.zeros(x.shape[0])
-        return self.factor.solve(np.ascontiguousarray(rhs)).T, zeros, zeros
+        return new, zeros, zeros
+
+    def save(self, path: str | Path) -> None:
+        """Write the reduced system (not the basis) to one `.npz`, atomically."""
+        arrays = {"ambient": self.ambient, "rec": self.rec, "uniform": self.uniform, "shape": np.array(self.shape)}
+        for name in ("system", "storage", "heat", "zone_mean"):
+            m = getattr(self, name).tocsr()
+            arrays |= {f"{name}_data": m.data, f"{name}_indices": m.indices, f"{name}_indptr": m.indptr,
+                       f"{name}_shape": np.array(m.shape)}  # fmt: skip
+        arrays["meta"] = np.array(json.dumps(self.meta, sort_keys=True))
+        write_atomic(path, lambda f: np.savez_compressed(f, **arrays))
+
+    @classmethod
+    def load(cls, path: str | Path) -> ProjectedModel:
+        """A model `save` wrote; a file that is not one raises ValueError naming it."""
+        try:
+            with np.load(path, allow_pickle=False) as d:
+                mats = {
+                    name: sp.csr_matrix(
+                        (d[f"{name}_data"], d[f"{name}_indices"], d[f"{name}_indptr"]), shape=tuple(d[f"{name}_shape"])
+                    )
+                    for name in ("system", "storage", "heat", "zone_mean")
+                }
+                vectors = {name: d[name] for name in ("ambient", "rec", "uniform")}
+                shape = tuple(int(v) for v in d["shape"])
+                return cls(**mats, **vectors, shape=shape, meta=json.loads(str(d["meta"])))
+        except (KeyError, OSError, ValueError, zlib.error, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path} is not a projected zone model (sbdata fit-zone --projected): {exc}") from exc
 
 
 def coupled_system(thermal: GridModel) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
@@ -168,9 +235,14 @@ def _nearest_zone(zone_id: np.ndarray, background: np.ndarray) -> np.ndarray:
 
 
 def project(
-    thermal: GridModel, basis: sp.csr_matrix | None = None, modes: sp.csr_matrix | None = None, walls: str = "cvs"
+    thermal: GridModel,
+    basis: sp.csr_matrix | None = None,
+    modes: sp.csr_matrix | None = None,
+    walls: str = "cvs",
+    meta: dict | None = None,
 ) -> ProjectedModel:
-    """The direct solve of `thermal` projected on `basis` (default `node_basis` with `modes` and `walls`)."""
+    """The direct solve of `thermal` projected on `basis` (default `node_basis` with `modes` and `walls`);
+    `meta` (JSON) is kept with it."""
     m, s, with_mass = coupled_system(thermal)
     ig, fp = thermal.implicit, thermal.floorplan
     n, z = ig.n, fp.n_zones
@@ -201,15 +273,16 @@ def project(
     ambient = np.concatenate([ig.ambient, np.zeros(len(with_mass))])
     reduced_storage = (vt @ storage @ v).tocsc()
     return ProjectedModel(
-        basis=v,
-        factor=splu((vt @ m @ v).tocsc()),
+        system=(vt @ m @ v).tocsr(),
         storage=reduced_storage.tocsr(),
         ambient=vt @ ambient,
         heat=(vt @ spread).tocsr(),
         zone_mean=zone_mean.tocsr(),
         rec=v.T @ rec,
-        gather=gather,
-        mass_factor=splu(reduced_storage),
-        full_storage=storage,
+        uniform=splu(reduced_storage).solve(vt @ s),
         shape=fp.shape,
+        basis=v,
+        gather=gather,
+        full_storage=storage,
+        meta=dict(meta or {}),
     )

@@ -333,6 +333,11 @@ class ZoneModel:
 
     fidelity = "zone"
 
+    @property
+    def n(self) -> int:
+        """Values in the state (nodes, mass nodes, modes)."""
+        return self.params.n_nodes
+
     @classmethod
     def from_params(cls, params: ZoneParams, fp: FloorPlan) -> ZoneModel:
         nodes, zl = cell_nodes(fp, params.layer_edges, params.centre_cells)
