@@ -768,10 +768,11 @@ def test_the_readme_main_job_runs_end_to_end_at_tiny_budgets(real_catalogue, tmp
         assert f"| {e['method']} | {e['params']['dataset']} |" in printed
 
 
-def test_a_run_in_a_box_of_its_own_is_measured_against_its_box_not_called_a_floor():
-    """eval/residual's runs widen the action box, where no floor was searched: their entries and reference rows
-    name the box, and the reference (min-action there, which SAC beats) is not called a floor."""
-    from sbdata.study.leaderboard import box_label, load_records, merge
+def test_a_run_in_a_box_of_its_own_is_measured_against_its_box_and_its_floor():
+    """eval/residual's runs widen the action box: their entries and reference rows name the box; re-scored
+    against the box's own searched floor (shipped after they ran), SAC stands above it. A record of a box with
+    no stored floor has min-action there as its reference, which SAC beats, so it is not called a floor."""
+    from sbdata.study.leaderboard import OWN_BOX_REFERENCE, box_label, load_records, merge
 
     assert box_label({"water_bounds_k": [310.0, 365.0], "air_bounds_k": [280.0, 300.0]}) == (
         ", water 310–365 K, air 280–300 K"
@@ -781,8 +782,60 @@ def test_a_run_in_a_box_of_its_own_is_measured_against_its_box_not_called_a_floo
     entries = merge(records)
     box = "zone fidelity, operational reset, water 310–365 K, air 280–300 K"
     assert {e["measured_on"] for e in entries} == {box}
-    names = {e["method"] for e in entries}
-    assert "min-action (no floor stored for this box)" in names and not any(n.startswith("floor") for n in names)
+    floor = next(e for e in entries if e["method"] == "floor (floor)")
     sac = next(e for e in entries if e["method"] == "sac-widened-bounds")
-    reference = next(e for e in entries if e["method"].startswith("min-action"))
-    assert sac["total_cost_usd"]["mean"] < reference["deterministic_cost_usd"]  # why it is not called a floor
+    assert floor["deterministic_cost_usd"] < sac["total_cost_usd"]["mean"] and sac["gap_to_floor_pct"]["mean"] > 0
+    assert all(r["rereferenced"][0]["floor_policy"] == "min-action" for r in records)
+    unsearched = [{**r, "summary": {**r["summary"], "floor_policy": "min-action"}} for r in records]
+    names = {e["method"] for e in merge(unsearched)}
+    assert OWN_BOX_REFERENCE in names and not any(n.startswith("floor") for n in names)
+
+
+def test_rereference_rescores_records_against_todays_references_and_refuses_another_building(tiny_datasets, tmp_path):
+    """A record scored against other references (as a run that started before a floor was stored) is scored
+    again against today's: its gaps and scores come back to what a run started today records, its costs are
+    untouched, and what it was measured against is kept. A record of another environment is refused before
+    anything is written; a dry run writes nothing."""
+    from sbdata.study.rereference import rereference
+
+    spec = write(tmp_path, TINY_SPEC.replace('buffer = ["schedule:288", "empty"]', 'buffer = ["empty"]')
+                 .replace("seeds = [0, 1]", "seeds = [0]").split("[[methods]]\nname = \"bc\"")[0])  # fmt: skip
+    out = tmp_path / "results"
+    assert run_study(spec, out, workers=1, progress=False)["done"] == 1
+    path = next((out / "records").glob("*.json"))
+    good = json.loads(path.read_text())
+    run_dir = out / "runs" / good["run"]["run_id"]
+    good_metrics = (run_dir / "metrics.jsonl").read_text()
+    s = good["summary"]
+    old_floor = s["floor_usd"] - 10.0  # as if the floor had been $10 cheaper when the run started
+    stale = {**s, "floor_usd": old_floor}
+    for key in ("best", "last", "converged"):
+        cost = s[key]["total_cost_usd"]
+        stale[key] = {**s[key], "gap_to_floor_usd": cost - old_floor, "gap_to_floor_pct": 100 * (cost / old_floor - 1)}
+    path.write_text(json.dumps({**good, "summary": stale}))
+    assert rereference(out, dry_run=True, progress=False)[0]["floor_usd_was"] == old_floor
+    assert json.loads(path.read_text())["summary"] == stale, "a dry run writes nothing"
+
+    changes = rereference(out, progress=False)
+    assert [c["run_id"] for c in changes] == [good["run"]["run_id"]]
+    fixed = json.loads(path.read_text())
+    for key in ("best", "last", "converged"):
+        for field in ("total_cost_usd", "gap_to_floor_usd", "gap_to_floor_pct", "normalised_score"):
+            want = s[key][field]
+            assert fixed["summary"][key][field] == (None if want is None else pytest.approx(want, rel=1e-12)), field
+    assert fixed["summary"]["floor_usd"] == s["floor_usd"]
+    assert fixed["rereferenced"][0]["floor_usd"] == old_floor and fixed["rereferenced"][0]["floor_policy"]
+    assert [
+        json.loads(x)["eval"]["gap_to_floor_usd"]
+        for x in (run_dir / "metrics.jsonl").read_text().splitlines()
+        if "eval" in json.loads(x)
+    ] == pytest.approx(  # fmt: skip
+        [json.loads(x)["eval"]["gap_to_floor_usd"] for x in good_metrics.splitlines() if "eval" in json.loads(x)]
+    )
+    assert rereference(out, progress=False) == [], "today's references: nothing to do"
+    report(out, tmp_path / "board")  # the re-scored record is still a valid one
+
+    path.write_text(json.dumps({**fixed, "environment": "0" * 12, "summary": stale}))
+    with pytest.raises(ValueError, match="re-scoring them would mix two buildings"):
+        rereference(out, progress=False)
+    assert json.loads(path.read_text())["summary"] == stale

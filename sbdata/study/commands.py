@@ -68,6 +68,17 @@ def add_parser(commands) -> None:
     res.add_argument("--out", metavar="JSON", help="write the whole diagnosis (per-step rows included) here")
     res.add_argument("--markdown", metavar="MD", help="write the short table here too")
     res.add_argument("--device", type=device_argument, default="cpu", help=DEVICE_HELP)
+    rer = sub.add_parser(
+        "rereference",
+        help="re-score a results directory's finished records against the floors this sbdata measures now",
+        description="A run fixes its references (floor, schedule, random) when it starts. After a floor is searched "
+        "and shipped for its environment, this scores every finished record's best, last and converged "
+        "evaluations again against the references measured now (the costs are unchanged; gaps and scores are "
+        "linear in the references), keeps what each was measured against under 'rereferenced', and does the same "
+        "to the run folders still there. Then `sbdata study report` rebuilds the leaderboard.",
+    )
+    rer.add_argument("results", help="a study results directory (with records/)")
+    rer.add_argument("--dry-run", action="store_true", help="measure and list the changes, write nothing")
     rep = sub.add_parser("report", help="merge a results directory into leaderboard.json, a table and figures")
     rep.add_argument("results")
     rep.add_argument("--out", required=True, help="where leaderboard.json, leaderboard.md and figures/ go")
@@ -88,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         return plan(args)
     if args.study_command == "residual":
         return residual(args)
+    if args.study_command == "rereference":
+        return rereference_command(args)
     if args.study_command == "run":
         from sbdata.study.runner import run_study  # the trainers: only when a study runs
 
@@ -123,6 +136,18 @@ def run(args: argparse.Namespace) -> int:
     if summary["rejected"]:
         print("rejected records:\n  " + "\n  ".join(summary["rejected"]))
     print(f"{summary['records']} records, {summary['entries']} entries; figures in {Path(args.out) / 'figures'}")
+    return 0
+
+
+def rereference_command(args: argparse.Namespace) -> int:
+    from sbdata.study.rereference import rereference
+
+    changes = rereference(Path(args.results), dry_run=args.dry_run)
+    verb = "would re-score" if args.dry_run else "re-scored"
+    for c in changes:
+        print(f"{verb} {c['run_id']}: floor {c['floor_policy_was']} ${c['floor_usd_was']:.2f} -> "
+              f"{c['floor_policy']} ${c['floor_usd']:.2f}")  # fmt: skip
+    print(f"{len(changes)} record(s) {verb}; the others already have this sbdata's references")
     return 0
 
 
