@@ -169,6 +169,10 @@ def test_every_entry_dataset_and_scenario_has_its_page(built):
         assert recipe.id in card.read_text(), recipe.id
     for name in SCENARIOS:
         assert (out / "scenarios" / f"{name}.html").exists()
+    for name in ("sb1-realistic-winter-days", "sb1-realistic-winter-week"):  # beside the fitted network's tables
+        page = (out / "scenarios" / f"{name}.html").read_text()
+        assert "zone_modes=0" in page
+        assert "the projected model (zone_model=&quot;projected&quot;: 2 modes a zone" in page
     card = (out / "datasets" / "sb1-summer" / "schedule-v3.html").read_text()
     assert "schedule-v3.png" in card and "differs from its lock" in card  # the stand-in is plotted, and named
     missing = (out / "datasets" / "sb1-winter" / "schedule-v4.html").read_text()

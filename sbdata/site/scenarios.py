@@ -214,8 +214,7 @@ def _validation(name: str, data_dir: Path) -> list[str]:
                 ]
                 for p, ds in sorted(by_policy.items())
             ]
-            modes = report.get("modes_per_zone", 0)
-            caption = f"Held-out days, zone_modes={modes} ({report.get('nodes')} nodes), {head}"
+            caption = f"Held-out days, {_which_model(report)}, {head}"
             out.append(
                 simple_table(
                     ["policy", "days", "mean RMSE K", "worst RMSE K", "mean |cost error| %"], rows, caption=caption
@@ -232,14 +231,23 @@ def _validation(name: str, data_dir: Path) -> list[str]:
                 ]
                 for r in report["week"]["rows"]
             ]
-            modes = report.get("modes_per_zone", 0)
-            caption = f"The week from {esc(report['week'].get('start'))}, zone_modes={modes}, {head}"
+            caption = f"The week from {esc(report['week'].get('start'))}, {_which_model(report)}, {head}"
             out.append(
                 simple_table(
                     ["policy", "RMSE K", "max |err| K", "cost error %", "worst day RMSE K"], rows, caption=caption
                 )
             )
     return out or ["<p>No validation report ships for this scenario's network.</p>"]
+
+
+def _which_model(report: dict) -> str:
+    """A days report's model in words: a fitted network's zone_modes, or the projected model's basis."""
+    if report.get("model") == "projected":
+        return (
+            f"the projected model (zone_model=&quot;projected&quot;: {report.get('modes_per_zone')} modes a zone, "
+            f"walls by {esc(str(report.get('walls')))}, {report.get('nodes')} unknowns, no fitted number)"
+        )
+    return f"zone_modes={report.get('modes_per_zone', 0)} ({report.get('nodes')} nodes)"
 
 
 def _weather(site, page: str, sc) -> str:
