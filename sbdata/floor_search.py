@@ -184,6 +184,11 @@ def confirm_on_grid(config: EnvConfig, found: dict, date: str | None = None) -> 
 DATE_SETTINGS = SearchSettings(generations=40)  # per date of a day-sampling scenario: 14 dates to search
 
 
+def action_box(sc) -> dict:
+    """The setpoints (K) actions -1 and +1 map onto, as searched: {"water_k": [low, high], "air_k": [low, high]}."""
+    return {"water_k": list(sc.water_bounds_k), "air_k": list(sc.air_bounds_k)}
+
+
 def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings = DATE_SETTINGS, grid: bool = True,
                           progress: bool = False) -> dict:  # fmt: skip
     """The constrained floor of every date a day-sampling scenario evaluates on (its held-out dates and its
@@ -195,6 +200,7 @@ def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings 
         "scenario": sc.name,
         "digest": scenario_digest(config),
         "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}, per date",
+        "action_box": action_box(sc),
         "dates": {},
         "sbdata_version": __version__,
     }
@@ -223,6 +229,7 @@ def run_floor_search(config: EnvConfig, out_base, settings: SearchSettings = Sea
         "scenario": sc.name,
         "digest": scenario_digest(config),
         "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}",
+        "action_box": action_box(sc),
         "schedule": schedule.to_dict(),
         "unconstrained": search_floor(config, None, settings, progress),
         "constrained": search_floor(config, limit, settings, progress),

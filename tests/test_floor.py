@@ -91,6 +91,7 @@ def test_floor_search_is_no_worse_than_its_starts_and_becomes_the_floor(private_
     config = make_config(**TINY_KW)
     assert load_floors(config) is None
     result = run_floor_search(config, private_cache, SearchSettings(generations=3, popsize=6), grid=True)
+    assert result["action_box"] == {"water_k": [310.0, 355.0], "air_k": [285.0, 300.0]}  # the box it searched
     for kind in ("unconstrained", "constrained"):
         found = result[kind]
         assert found["generations"] == 6 and len(found["water_k"]) == len(found["air_k"]) == 24

@@ -169,6 +169,8 @@ def test_every_entry_dataset_and_scenario_has_its_page(built):
         assert recipe.id in card.read_text(), recipe.id
     for name in SCENARIOS:
         assert (out / "scenarios" / f"{name}.html").exists()
+    widened = "For the action box water 310–365 K, air 280–300 K: <code>sbdata/data/floor/sb1-winter-04370289a8f5.json"
+    assert widened in (out / "scenarios" / "sb1-winter.html").read_text()  # eval/residual's box, by its bounds
     for name in ("sb1-realistic-winter-days", "sb1-realistic-winter-week"):  # beside the fitted network's tables
         page = (out / "scenarios" / f"{name}.html").read_text()
         assert "zone_modes=0" in page

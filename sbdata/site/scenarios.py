@@ -240,6 +240,13 @@ def _validation(name: str, data_dir: Path) -> list[str]:
     return out or ["<p>No validation report ships for this scenario's network.</p>"]
 
 
+def _box_words(box: dict | None, sc) -> str | None:
+    """'the action box water 310–365 K, air 280–300 K' for a floor searched in a box not the scenario's own."""
+    if not box or (tuple(box["water_k"]) == sc.water_bounds_k and tuple(box["air_k"]) == sc.air_bounds_k):
+        return None
+    return "the action box water {:g}–{:g} K, air {:g}–{:g} K".format(*box["water_k"], *box["air_k"])
+
+
 def _which_model(report: dict) -> str:
     """A days report's model in words: a fitted network's zone_modes, or the projected model's basis."""
     if report.get("model") == "projected":
@@ -310,7 +317,7 @@ def write_scenarios(site, ctx: dict) -> None:
         files = _floor_files(name, DATA_DIR)
         files.sort(key=lambda pf: labels.get(pf[1].get("digest")) != "the scenario's default settings")
         for i, (path, found) in enumerate(files):
-            which = labels.get(found.get("digest"), "other settings")
+            which = labels.get(found.get("digest")) or _box_words(found.get("action_box"), sc) or "other settings"
             body.append(f"<h3>For {esc(which)}: <code>sbdata/data/floor/{esc(path.name)}</code></h3>")
             body += _floors(site, page, name, found, str(i))
         if not files:
