@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -118,6 +119,10 @@ def test_a_saved_model_steps_to_the_same_bits_and_keeps_no_basis(building, tmp_p
     np.testing.assert_array_equal(x, y)
     with pytest.raises(ValueError, match="cannot project a grid field"):
         loaded.field_to_nodes(np.full(building.floorplan.shape, 290.0))
+    copied = pickle.loads(pickle.dumps(loaded))  # a vector env's worker or a deep copy of the env
+    x2, _, _ = copied.advance(loaded.initial(291.0, 2), q, out)
+    x1, _, _ = loaded.advance(loaded.initial(291.0, 2), q, out)
+    np.testing.assert_array_equal(x1, x2)
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="bad.npz is not a projected zone model"):
         ProjectedModel.load(tmp_path / "bad.npz")

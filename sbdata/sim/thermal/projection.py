@@ -74,6 +74,15 @@ class ProjectedModel:
         object.__setattr__(self, "factor", splu(self.system.tocsc()))
         object.__setattr__(self, "mass_factor", splu(self.storage.tocsc()))
 
+    def __getstate__(self) -> dict:
+        """Pickled without its factors (SuperLU objects do not pickle); `__setstate__` factors it again."""
+        return {k: v for k, v in self.__dict__.items() if k not in ("factor", "mass_factor")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "factor", splu(self.system.tocsc()))
+        object.__setattr__(self, "mass_factor", splu(self.storage.tocsc()))
+
     @property
     def n(self) -> int:
         return self.system.shape[0]
