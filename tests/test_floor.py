@@ -182,7 +182,7 @@ def test_the_realistic_floors_hold_comfort_at_grid_fidelity(climate, private_cac
     assert within and found["day"]["total_cost_usd"] <= min(within)  # no start point that keeps the limit is cheaper
 
 
-REALISTIC_WEEKS_SEARCHED = ("winter",)  # the realistic weeks whose floors ship (docs/calibration.md)
+REALISTIC_WEEKS_SEARCHED = ("winter", "shoulder")  # the realistic weeks whose floors ship (docs/calibration.md)
 
 
 @pytest.mark.parametrize(
