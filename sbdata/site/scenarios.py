@@ -4,11 +4,13 @@ all from the files the package ships (`sbdata/data/floor`, `reset`, `zone`)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
 import numpy as np
 
+from sbdata.scenario import ScenarioError
 from sbdata.site import plots
 from sbdata.site.html import a, cell, esc, facts, figure, num, simple_table, table
 from sbdata.site.plots import K
@@ -32,6 +34,9 @@ def _digests(name: str) -> dict[str, str]:
     out.setdefault(
         scenario_digest(make_config(scenario=name, zone_modes=0)), "the node-mean zone network (zone_modes=0)"
     )
+    with contextlib.suppress(ScenarioError):  # only the realistic days and week scenarios take it
+        projected = make_config(scenario=name, zone_model="projected")
+        out.setdefault(scenario_digest(projected), 'the projected zone model (zone_model="projected")')
     return out
 
 
