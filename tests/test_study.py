@@ -142,7 +142,18 @@ def test_short_names_resolve_to_the_newest_version_of_the_runs_env(real_catalogu
 
 
 @pytest.mark.parametrize(
-    "name", ["smoke", "paper", "buffer-mix", "default", "summer-short", "converged", "bf16-winter", "residual"]
+    "name",
+    [
+        "smoke",
+        "paper",
+        "buffer-mix",
+        "default",
+        "summer-short",
+        "converged",
+        "bf16-winter",
+        "residual",
+        "residual-realistic",
+    ],
 )
 def test_shipped_specs_parse_and_every_run_passes_its_checks(name, real_catalogue):
     """Each shipped spec's runs pass what a worker would check (their datasets were recorded in the
