@@ -182,7 +182,7 @@ def test_the_realistic_floors_hold_comfort_at_grid_fidelity(climate, private_cac
     assert within and found["day"]["total_cost_usd"] <= min(within)  # no start point that keeps the limit is cheaper
 
 
-REALISTIC_WEEKS_SEARCHED = ("winter", "shoulder")  # the realistic weeks whose floors ship (docs/calibration.md)
+REALISTIC_WEEKS = ("winter", "summer", "shoulder")  # every realistic week ships its floor (docs/calibration.md)
 
 
 @pytest.mark.parametrize(
@@ -190,7 +190,7 @@ REALISTIC_WEEKS_SEARCHED = ("winter", "shoulder")  # the realistic weeks whose f
     [(f"sb1-{climate}{kind}", None) for climate in ("summer", "winter", "shoulder") for kind in ("", "-days", "-week")]
     + [(f"sb1-{climate}{kind}", 0) for climate in ("summer", "winter", "shoulder") for kind in ("-days", "-week")]
     + [(f"sb1-realistic-{climate}{kind}", None) for climate in REALISTIC_CLIMATES for kind in ("", "-days")]
-    + [(f"sb1-realistic-{climate}-week", None) for climate in REALISTIC_WEEKS_SEARCHED],
+    + [(f"sb1-realistic-{climate}-week", None) for climate in REALISTIC_WEEKS],
 )
 def test_shipped_scenarios_find_their_searched_floors(name, zone_modes, private_cache, monkeypatch):
     """The package's floors are found by the digest of the scenario as it is now: a setting added to
