@@ -251,6 +251,24 @@ def recorded_date(grid: Building, scenario: Scenario, date: str, field: np.ndarr
     )
 
 
+def _run_recorder(grid: Building, scenario: Scenario, fields: np.ndarray, work_dir: Path | None, progress: bool):
+    """`recorded(date, n_steps=STEPS_PER_DAY, **kw)`: `recorded_date` of a run date, from that date's field."""
+    dates = scenario.run_dates()
+
+    def recorded(date: str, n_steps: int = STEPS_PER_DAY, **kw) -> Trajectory:
+        return recorded_date(grid, scenario, date, fields[dates.index(date)], work_dir, n_steps=n_steps,
+                             progress=progress, **kw)  # fmt: skip
+
+    return recorded
+
+
+def _write_states(out_dir: Path, scenario: Scenario, states: np.ndarray) -> None:
+    """Make `out_dir`'s zone/ and reset/ and write the scenario's reset states (every run date's) atomically."""
+    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
+    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
+    write_atomic(out_dir / "reset" / f"{scenario.reset_states_name()}.npz", partial(np.savez_compressed, nodes=states))
+
+
 def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_dir: Path | None = None,
                  progress: bool = True, excitation: bool = False) -> dict:  # fmt: skip
     """Fit a day-sampling scenario's network across `FIT_DAYS` of its training dates, then check it against
@@ -266,12 +284,9 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
     clock = time.perf_counter()
     grid = build_building(scenario, fidelity="grid")
     fields = grid_run_fields(scenario, progress=progress)
-    dates = scenario.run_dates()
     fit_dates = fitting_dates(scenario)
 
-    def recorded(date: str, n_steps: int = STEPS_PER_DAY, **kw) -> Trajectory:
-        return recorded_date(grid, scenario, date, fields[dates.index(date)], work_dir, n_steps=n_steps,
-                             progress=progress, **kw)  # fmt: skip
+    recorded = _run_recorder(grid, scenario, fields, work_dir, progress)
 
     meta = {"plan_key": scenario.plan_key(), "fitted_on": f"{scenario.name}/{','.join(fit_dates)}"}
     modes_per_zone, modes = scenario.zone_modes, None
@@ -284,12 +299,9 @@ def run_fit_days(scenario: Scenario, week: Scenario | None, out_dir: Path, work_
         meta["excitation_spreads_k"] = list(EXCITATION_SPREADS_K)
     params = fit(grid, Trajectory.concat(data), meta=meta, modes=modes)
     name = scenario.network_name()
-    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
-    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
-    params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (below)
     model = ZoneModel.from_params(params, grid.floorplan)
-    nodes = model.field_to_nodes(fields)
-    write_atomic(out_dir / "reset" / f"{scenario.reset_states_name()}.npz", partial(np.savez_compressed, nodes=nodes))
+    _write_states(out_dir, scenario, model.field_to_nodes(fields))
+    params.save(out_dir / "zone" / f"{name}.npz", modes_matrix=False)  # resets are stored states (above)
     zone_building = build_building(scenario, fidelity="zone", zone_params=params)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "fit_dates": fit_dates, "nodes": params.n_nodes,
               "modes_per_zone": modes_per_zone, "excitation": excitation,
@@ -338,23 +350,17 @@ def run_projection(scenario: Scenario, week: Scenario | None, out_dir: Path, wor
     clock = time.perf_counter()
     grid = build_building(scenario, fidelity="grid")
     fields = grid_run_fields(scenario, progress=progress)
-    dates = scenario.run_dates()
     fit_dates = fitting_dates(scenario)
 
-    def recorded(date: str, n_steps: int = STEPS_PER_DAY) -> Trajectory:
-        return recorded_date(grid, scenario, date, fields[dates.index(date)], work_dir, n_steps=n_steps,
-                             progress=progress)  # fmt: skip
+    recorded = _run_recorder(grid, scenario, fields, work_dir, progress)
 
     modes = fitted_modes(grid, scenario, fields, PROJECTION_MODES, work_dir, progress)
     meta = {"plan_key": scenario.plan_key(), "modes_from": f"{scenario.name}/{','.join(fit_dates)}",
             "modes_per_zone": PROJECTION_MODES, "walls": PROJECTION_WALLS}  # fmt: skip
     model = project(grid.thermal, modes=modes, walls=PROJECTION_WALLS, meta=meta)
     name = scenario.network_name()
-    (out_dir / "zone").mkdir(parents=True, exist_ok=True)
-    (out_dir / "reset").mkdir(parents=True, exist_ok=True)
-    states = model.field_to_nodes(fields)
+    _write_states(out_dir, scenario, model.field_to_nodes(fields))
     model.save(out_dir / "zone" / f"{name}.npz")
-    write_atomic(out_dir / "reset" / f"{scenario.reset_states_name()}.npz", partial(np.savez_compressed, nodes=states))
     zone_building = build_building(scenario, fidelity="zone", zone_params=model)
     report = {"scenario": scenario.name, "network": f"zone/{name}.npz", "model": "projected", "fit_dates": fit_dates,
               "nodes": model.n, "modes_per_zone": PROJECTION_MODES, "walls": PROJECTION_WALLS}  # fmt: skip
