@@ -14,6 +14,7 @@ floor, the search finds it. The winners are then confirmed at grid fidelity (`co
 
 from __future__ import annotations
 
+import json
 import sys
 from dataclasses import asdict, dataclass, replace
 
@@ -25,7 +26,7 @@ from sbdata.argtypes import SEED_MAX, is_whole
 from sbdata.env import EnvConfig
 from sbdata.floor import best_constant_setpoints
 from sbdata.floor_store import floor_path, scenario_digest, without_reward
-from sbdata.jsonfiles import write_json
+from sbdata.jsonfiles import read_json, write_json
 from sbdata.policies import Bounds, Policy
 from sbdata.policies.hourly import hourly_policy
 from sbdata.policies.rules import OCCUPIED_K, SETBACK_K, TIME_ZONE
@@ -189,31 +190,62 @@ def action_box(sc) -> dict:
     return {"water_k": list(sc.water_bounds_k), "air_k": list(sc.air_bounds_k)}
 
 
+def search_dates(config: EnvConfig, every_training_date: bool = False) -> list[str]:
+    """The dates a day-sampling scenario's floors are searched on: its held-out dates, then its training-day
+    evaluation dates (`training_dates`) or, with `every_training_date`, every training date (what a floor
+    dataset, whose episodes sample all of them, needs)."""
+    sc = config.resolve()
+    training = sc.training_dates() if every_training_date else training_dates(config)
+    return evaluation_dates(config) + training
+
+
+def _searched_dates(config: EnvConfig, path, settings: SearchSettings, grid: bool) -> dict:
+    """The floors an earlier search left for `config`'s building (at `path`, else its cache's or the package's
+    file), keeping only the dates searched with `settings` and, when `grid`, a held-out date only if confirmed."""
+    if path is None or not path.exists():
+        path = floor_path(config)
+    if path is None:
+        return {}
+    held = set(evaluation_dates(config))
+    wanted = json.loads(json.dumps(asdict(settings)))  # as a file holds them: the step sizes a list
+    earlier = read_json(path, "searched floor").get("dates", {})
+    return {
+        d: r
+        for d, r in earlier.items()
+        if r["constrained"].get("settings") == wanted and not (grid and d in held and "grid" not in r["constrained"])
+    }
+
+
 def run_date_floor_search(config: EnvConfig, out_base, settings: SearchSettings = DATE_SETTINGS, grid: bool = True,
-                          progress: bool = False) -> dict:  # fmt: skip
-    """The constrained floor of every date a day-sampling scenario evaluates on (its held-out dates and its
-    training-day evaluation dates), each against that date's schedule comfort; the held-out ones confirmed
-    at grid fidelity when `grid`. Written like `run_floor_search`'s, with the floors under "dates"."""
+                          progress: bool = False, every_training_date: bool = False) -> dict:  # fmt: skip
+    """The constrained floor of every date of `search_dates`, each against that date's schedule comfort; the
+    held-out ones confirmed at grid fidelity when `grid`. Written like `run_floor_search`'s, with the floors
+    under "dates", after each date: a search stopped part way (Ctrl-C) keeps the dates it finished, and a
+    search run again takes up every date an earlier one searched with the same settings."""
     sc = config.resolve()
     held = evaluation_dates(config)
+    path = floor_path(config, out_base)
+    dates = _searched_dates(config, path, settings, grid)
     result = {
         "scenario": sc.name,
         "digest": scenario_digest(config),
         "measured_on": f"{sc.name}, zone fidelity, evaluation seed {sc.evaluation_seed}, per date",
         "action_box": action_box(sc),
-        "dates": {},
+        "dates": dates,
         "sbdata_version": __version__,
     }
-    for date in tqdm(held + training_dates(config), disable=not progress, file=sys.stderr, unit="date"):
+    todo = [d for d in search_dates(config, every_training_date) if d not in dates]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for date in tqdm(todo, disable=not progress, file=sys.stderr, unit="date"):
         schedule = run_episodes(config, rule_policy("schedule", config), [sc.evaluation_seed], [date])[0]
         limit = schedule.comfort_violation_pct if sc.comfort_limit_pct is None else sc.comfort_limit_pct
         found = search_floor(config, limit, settings, False, date)
         if grid and date in held:
             found["grid"] = confirm_on_grid(config, found, date)
-        result["dates"][date] = {"schedule": schedule.to_dict(), "constrained": found}
-    path = floor_path(config, out_base)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path, without_reward(result))
+        dates[date] = {"schedule": schedule.to_dict(), "constrained": found}
+        write_json(path, without_reward(result))
+    if not todo:
+        write_json(path, without_reward(result))
     return result
 
 

@@ -54,6 +54,11 @@ def add_parser(commands) -> None:
         help="CMA-ES seed of the broad run (the local run takes N + 1; cma would take 0 as 'seed from the clock')",
     )  # fmt: skip
     fs.add_argument("--no-grid", action="store_true", help="skip the grid-fidelity confirmation")
+    fs.add_argument(
+        "--every-training-date", action="store_true",
+        help="a day-sampling scenario: search every training date, not only the 7 its evaluations use (what its "
+        "'floor' dataset needs); dates an earlier search finished with the same settings are kept",
+    )  # fmt: skip
     fs.add_argument("--out", metavar="DIR", help="where floor/ goes (default: the cache, ~/.cache/sbdata)")
     fs.set_defaults(run=run_floor_search)
 
@@ -92,12 +97,16 @@ def run_floor_search(args: argparse.Namespace) -> int:
     if config.fidelity != "zone":
         raise ValueError("floor-search searches at zone fidelity and confirms at grid: leave out --fidelity")
     out = Path(args.out) if args.out else cache_dir()
+    if args.every_training_date and not config.resolve().sample_days:
+        raise ValueError(f"--every-training-date: {config.resolve().name} does not sample days (it has one start)")
     if config.resolve().sample_days:
         from sbdata.floor_search import DATE_SETTINGS, run_date_floor_search
 
         generations = args.generations if args.generations != 150 else DATE_SETTINGS.generations
         settings = SearchSettings(generations=generations, popsize=args.popsize, seed=args.seed)
-        result = run_date_floor_search(config, out, settings, grid=not args.no_grid, progress=True)
+        result = run_date_floor_search(
+            config, out, settings, grid=not args.no_grid, progress=True, every_training_date=args.every_training_date
+        )
         for date, r in result["dates"].items():
             d, s = r["constrained"]["day"], r["schedule"]
             print(
