@@ -331,3 +331,59 @@ def test_fit_zone_refits_a_days_scenarios_shipped_network_by_default(flags, mode
     assert main(["fit-zone", "sb1-summer-days", *flags, "--out", str(tmp_path)]) == 0
     ((sc, week, used),) = seen
     assert (sc.zone_modes, week.zone_modes, used) == (modes, modes, excitation) and week.name == "sb1-summer-week"
+
+
+def test_a_per_date_floor_search_writes_each_date_and_takes_up_what_an_earlier_one_finished(tiny_days, tmp_path,
+                                                                                             monkeypatch):  # fmt: skip
+    """The search itself is `search_floor`'s (tests/test_floor.py); here it is a stand-in that records its dates."""
+    import json
+    from dataclasses import asdict
+
+    import sbdata.floor_search as fs
+    from sbdata.env import make_config
+    from sbdata.floor_store import floor_path
+    from sbdata.policies import make_policy
+
+    searched = []
+
+    def search(config, limit, settings, progress, date):
+        if date in stop_on:
+            raise KeyboardInterrupt
+        searched.append(date)
+        return {"settings": asdict(settings), "water_k": [330.0] * 24, "air_k": [290.0] * 24, "limit": limit}
+
+    stop_on: set = set()
+    monkeypatch.setattr(fs, "search_floor", search)
+    monkeypatch.setattr(fs, "confirm_on_grid", lambda config, found, date: {"date": date})
+    config = make_config(scenario=tiny_days, fidelity="grid")
+    quick, other = fs.SearchSettings(generations=1), fs.SearchSettings(generations=1, seed=2)
+    assert fs.search_dates(config) == fs.search_dates(config, every_training_date=True) == ["2023-01-03", "2023-01-02"]
+    fs.run_date_floor_search(config, tmp_path, quick, grid=False)
+    path = floor_path(config, tmp_path)
+    written = json.loads(path.read_text())["dates"]
+    assert sorted(written) == sorted(searched) == ["2023-01-02", "2023-01-03"]
+    assert written["2023-01-02"]["schedule"]["date"] == "2023-01-02"  # each date against its own schedule day
+
+    searched.clear()
+    again = fs.run_date_floor_search(config, tmp_path, quick, grid=False)
+    assert searched == [] and again["dates"] == written == json.loads(path.read_text())["dates"]
+
+    stop_on.add("2023-01-02")  # other settings: neither earlier date counts; Ctrl-C on the second
+    with pytest.raises(KeyboardInterrupt):
+        fs.run_date_floor_search(config, tmp_path, other, grid=False)
+    kept = json.loads(path.read_text())["dates"]
+    assert list(kept) == searched == ["2023-01-03"] and kept["2023-01-03"]["constrained"]["settings"]["seed"] == 2
+    stop_on.clear()
+    searched.clear()
+    resumed = fs.run_date_floor_search(config, tmp_path, other, grid=True)  # the held-out date unconfirmed: redone
+    assert sorted(searched) == ["2023-01-02", "2023-01-03"]
+    assert resumed["dates"]["2023-01-03"]["constrained"]["grid"] == {"date": "2023-01-03"}
+    assert "grid" not in resumed["dates"]["2023-01-02"]["constrained"]  # a training date is not confirmed
+
+    held_only = {"dates": {"2023-01-03": resumed["dates"]["2023-01-03"]}}
+    monkeypatch.setattr(type(config), "searched_floors", lambda self: held_only)
+    sc = config.resolve()
+    policy = make_policy("floor", fs.Bounds(sc.water_bounds_k, sc.air_bounds_k), config=config)
+    assert policy(np.zeros((1, 1)), np.array([sc.date_start_utc("2023-01-03")])).shape == (1, 2)
+    with pytest.raises(ValueError, match="no searched floor for 2023-01-02: searched on 1 dates; .*--every-training"):
+        policy(np.zeros((1, 1)), np.array([sc.date_start_utc("2023-01-02")]))

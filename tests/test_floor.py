@@ -229,6 +229,13 @@ def test_floor_search_seeds_that_cma_would_not_repeat_are_refused(capsys):
         assert "argument --seed" in capsys.readouterr().err
 
 
+def test_every_training_date_is_refused_where_a_scenario_has_one_start(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["floor-search", "--scenario", "sb1-realistic-winter", "--every-training-date", "--out", str(tmp_path)])
+    assert "--every-training-date: sb1-realistic-winter does not sample days" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_floor_is_searched_and_shown_for_a_box_of_its_own(tiny_env, capsys, tmp_path):
     """--water-bounds/--air-bounds name the action box: `sbdata floor` measures in it and its hint searches the
     same box; a box the devices do not accept is refused before anything is written."""

@@ -83,7 +83,11 @@ def floor_policy(config, bounds: Bounds) -> Policy:
         )
     if "dates" in floors:  # a day-sampling scenario: one floor per evaluation date
         table = {d: (f["constrained"]["water_k"], f["constrained"]["air_k"]) for d, f in floors["dates"].items()}
-        return dated_hourly_policy(table, bounds)
+        hint = (
+            f": searched on {len(table)} dates; `sbdata floor-search --scenario {config.resolve().name} "
+            "--every-training-date` (with the same environment options) searches every training date"
+        )
+        return dated_hourly_policy(table, bounds, hint)
     found = floors["constrained"]
     return hourly_policy(found["water_k"], found["air_k"], bounds)
 

@@ -20,8 +20,9 @@ def hourly_policy(water_k: np.ndarray, air_k: np.ndarray, bounds: Bounds) -> Pol
     return policy
 
 
-def dated_hourly_policy(table: dict[str, tuple], bounds: Bounds) -> Policy:
-    """Per local date, its own 24 hourly native setpoints: `table[date] = (water_k, air_k)`."""
+def dated_hourly_policy(table: dict[str, tuple], bounds: Bounds, missing: str = "") -> Policy:
+    """Per local date, its own 24 hourly native setpoints: `table[date] = (water_k, air_k)`; a date not in
+    `table` raises a ValueError that ends with `missing` (how to get it)."""
     actions = {
         date.fromisoformat(d).toordinal(): bounds.to_action(np.asarray(w, np.float64), np.asarray(a, np.float64))
         for d, (w, a) in table.items()
@@ -29,9 +30,9 @@ def dated_hourly_policy(table: dict[str, tuple], bounds: Bounds) -> Policy:
 
     def policy(obs: np.ndarray, t_utc: np.ndarray) -> np.ndarray:
         f = local_fields(np.asarray(t_utc, np.float64), TIME_ZONE)
-        missing = sorted({int(o) for o in f["ordinal"]} - set(actions))
-        if missing:
-            raise ValueError(f"no searched floor for {date.fromordinal(missing[0]).isoformat()}")
+        gaps = sorted({int(o) for o in f["ordinal"]} - set(actions))
+        if gaps:
+            raise ValueError(f"no searched floor for {date.fromordinal(gaps[0]).isoformat()}{missing}")
         return np.stack([actions[int(o)][h] for o, h in zip(f["ordinal"], f["hour"], strict=True)])
 
     return policy
