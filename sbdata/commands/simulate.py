@@ -44,7 +44,6 @@ COLUMNS = [
 ]
 
 
-
 def add_parser(commands) -> None:
     """Add `sbdata simulate` to the subcommands `commands` (an argparse subparsers action)."""
     sim = commands.add_parser(
