@@ -15,7 +15,7 @@ END = "<!-- catalogue:end -->"
 def render_catalogue() -> str:
     """The Markdown table of every dataset: recipe, size, statistics and checksum."""
     lines = [
-        "| id | policy | episodes (transitions) | seeds | size | daily cost $ (mean ± sd) | CO2 kg | comfort viol. % "
+        "| id | policy | episodes (transitions) | seeds | size | episode cost $ (mean ± sd) | CO2 kg | comfort viol. % "
         "| return | score refs (random, floor) | distinct days / costs, varying features | main_data.hdf5 sha256 |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]

@@ -67,7 +67,8 @@ def _summary(values: np.ndarray) -> dict:
 
 
 def statistics(episodes: Episodes) -> dict:
-    """Per-episode daily cost (USD), CO2 (kg), comfort violation (%) and return, summarised."""
+    """Per-episode cost (USD: a day's, or a week's in a -week scenario; the key says daily for the locks already
+    written), CO2 (kg), comfort violation (%) and return, summarised."""
     i = episodes.infos
     cost = (i["electricity_cost_usd"] + i["gas_cost_usd"]).sum(axis=1)
     occupied = i["occupied_zones"].sum(axis=1)

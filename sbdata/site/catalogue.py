@@ -115,7 +115,7 @@ def write_datasets(site, ctx: dict) -> dict:
         ("episodes", "num"),
         ("transitions", "num"),
         ("size MB", "num"),
-        ("daily cost $", "num"),
+        ("episode cost $", "num"),
         ("comfort viol. %", "num"),
         ("version", "text"),
         ("here", "text"),
@@ -198,7 +198,7 @@ def _card(site, r, lock: dict | None, local: dict, ctx: dict) -> bool:
     if lock is not None:
         s = lock["statistics"]
         keys = (
-            ("daily_cost_usd", "daily cost $", 2),
+            ("daily_cost_usd", "episode cost $", 2),
             ("electricity_cost_usd", "electricity $", 2),
             ("gas_cost_usd", "gas $", 3),
             ("co2_kg", "CO2 kg", 2),
@@ -213,7 +213,7 @@ def _card(site, r, lock: dict | None, local: dict, ctx: dict) -> bool:
         div = s.get("diversity")
         if div:
             body.append(
-                f"<p>{div['distinct_days']} distinct days and {div['distinct_daily_costs']} distinct daily costs; "
+                f"<p>{div['distinct_days']} distinct days and {div['distinct_daily_costs']} distinct episode costs; "
                 f"{div['varying_features']} of {div['features']} observation features vary.</p>"
             )
     body.append("<h2>Episodes</h2>")
